@@ -1,4 +1,4 @@
-//! Fitting benchmarks (issue 5): the thesis's seven-parameter elbow fit on
+//! Fitting benchmarks: the thesis's seven-parameter elbow fit on
 //! six trials (exp2, exp3 x 0/1/2 kg), from data simulated with subject P2's
 //! values, starting from the declared guesses.
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -6,6 +6,7 @@ use msk::compile::{Options, compile_path};
 use msk::data::Table;
 use msk::diag::Source;
 use msk::fit::{FitOptions, Problem, TrialSpec};
+use msk::session::Session;
 use msk::sim::{Inputs, Method, Stepper, grid};
 use std::path::Path;
 use std::time::Duration;
@@ -65,7 +66,9 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(20));
     g.bench_function("elbow_7_params_6_trials_lm", |b| {
         b.iter(|| {
-            let pb = Problem::new(&src, &specs, &opts).expect("problem");
+            // A fresh session each time: the compile is part of the cost.
+            let session = Session::new(src.clone()).expect("parses");
+            let pb = Problem::new(&session, &specs, &opts).expect("problem");
             pb.fit(&opts).expect("fit")
         })
     });
@@ -87,7 +90,9 @@ fn bench(c: &mut Criterion) {
     let dopts = msk::diagnose::DiagnoseOptions::default();
     g.bench_function("diagnose_elbow_exp3_2s", |b| {
         b.iter(|| {
-            msk::diagnose::diagnose(&src, std::slice::from_ref(&spec), &dopts).expect("diagnose")
+            let session = Session::new(src.clone()).expect("parses");
+            msk::diagnose::diagnose(&session, std::slice::from_ref(&spec), &dopts)
+                .expect("diagnose")
         })
     });
     let ptext = std::fs::read_to_string(root.join("models/pendulum.msk")).expect("pendulum");
@@ -130,7 +135,9 @@ fn bench(c: &mut Criterion) {
     let psrc = Source::new("models/pendulum.msk", ptext);
     g.bench_function("diagnose_pendulum_2s", |b| {
         b.iter(|| {
-            msk::diagnose::diagnose(&psrc, std::slice::from_ref(&pspec), &dopts).expect("diagnose")
+            let session = Session::new(psrc.clone()).expect("parses");
+            msk::diagnose::diagnose(&session, std::slice::from_ref(&pspec), &dopts)
+                .expect("diagnose")
         })
     });
     g.finish();

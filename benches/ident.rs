@@ -2,7 +2,7 @@
 //! stacked, subject P2): from the model file to the verdicts, as `msk
 //! ident models/elbow.msk --experiment exp2 --experiment exp3` computes
 //! them; then the same analysis in sympy (tests/python/ident_sympy.py,
-//! derived from physics.md by hand, with the interpreter in $MSK_PYTHON or
+//! derived from docs/physics.md by hand, with the interpreter in $MSK_PYTHON or
 //! the repository's .venv) timed in the same run, and the ratio printed.
 
 use criterion::{Criterion, criterion_group, criterion_main};

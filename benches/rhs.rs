@@ -1,7 +1,9 @@
 //! Right-hand-side evaluations per second: the compiled tape of each model
 //! against a hand-written Rust function of the same physics, in one run.
 //! The ratio (compiled time / hand-written time) is what the README reports.
+//! Before timing, both are checked to compute the same derivative.
 
+#[path = "../tests/reference/mod.rs"]
 mod reference;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -21,6 +23,17 @@ fn model(name: &str, experiment: Option<&str>) -> Evaluator {
     };
     let c = compile_path(&path, &opts).expect("bundled model compiles");
     Evaluator::new(c.model)
+}
+
+/// The compiled and the hand-written derivative agree (else the timing
+/// compares two different models).
+fn same(what: &str, x: &[f64], compiled: &[f64], hand: &[f64]) {
+    for (a, b) in compiled.iter().zip(hand) {
+        assert!(
+            (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+            "{what} at {x:?}: compiled {compiled:?} vs hand-written {hand:?}"
+        );
+    }
 }
 
 /// States spread over the motion, so that branches are not predicted trivially.
@@ -51,6 +64,14 @@ fn bench(c: &mut Criterion) {
             }
         })
         .collect();
+    let elbow = reference::Elbow::default();
+    let mut ws_check = ev.workspace();
+    for (x, m) in states.iter().zip(&modes) {
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        ev.derivative(&mut ws_check, 0.0, x, &u, m, &mut a);
+        elbow.rhs(x, &u, &mut b);
+        same("elbow", x, &a, &b);
+    }
     g.bench_function(BenchmarkId::new("elbow", "compiled"), |b| {
         let mut dx = [0.0; 2];
         b.iter(|| {
@@ -61,7 +82,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.bench_function(BenchmarkId::new("elbow", "hand-written"), |b| {
-        let r = black_box(reference::Elbow::default());
+        let r = black_box(elbow.clone());
         let mut dx = [0.0; 2];
         b.iter(|| {
             for x in &states {
@@ -86,6 +107,14 @@ fn bench(c: &mut Criterion) {
         switches: vec![],
         friction: vec![],
     };
+    let pendulum = reference::DoublePendulum::default();
+    let mut ws_check = ev2.workspace();
+    for x in &states2 {
+        let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+        ev2.derivative(&mut ws_check, 0.0, x, &[], &m2, &mut a);
+        pendulum.rhs(x, &mut b);
+        same("double pendulum", x, &a, &b);
+    }
     g.bench_function(BenchmarkId::new("double_pendulum", "compiled"), |b| {
         let mut dx = [0.0; 4];
         b.iter(|| {

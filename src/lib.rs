@@ -1,5 +1,5 @@
 //! msk: subject-specific musculoskeletal models as checked, compiled,
-//! simulated software. See design.md in the repository for the pipeline.
+//! simulated software. See docs/design.md in the repository for the pipeline.
 
 pub mod compile;
 pub mod data;
@@ -8,6 +8,7 @@ pub mod diagnose;
 pub mod fit;
 pub mod ir;
 pub mod mvc;
+pub mod progress;
 pub mod syntax;
 pub mod units;
 
@@ -18,3 +19,5 @@ pub mod fmi;
 pub mod ident;
 pub mod report;
 pub mod sim;
+/// The compiled-model session (`compile::session`), at the crate root.
+pub use compile::session;

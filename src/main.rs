@@ -1,7 +1,7 @@
 use clap::Parser;
 
 fn main() {
-    // Errors exit with status 1 (design.md), command-line misuse included;
+    // Errors exit with status 1 (docs/design.md), command-line misuse included;
     // `--help` and `--version` are no errors.
     let cli = msk::cli::Cli::try_parse().unwrap_or_else(|e| {
         let _ = e.print();

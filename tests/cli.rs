@@ -1,4 +1,4 @@
-//! The command line's contracts (design.md, "Fixed contracts"): exit
+//! The command line's contracts (docs/design.md, "Fixed contracts"): exit
 //! status, diagnostics naming file:line:column on stderr, `--json` printing
 //! one JSON object and nothing else, the CSV of `simulate`, and errors that
 //! name the argument at fault.
@@ -344,7 +344,7 @@ fn absurd_output_grid_is_refused() {
 
 #[test]
 fn usage_errors_exit_1() {
-    // Errors exit with status 1 (design.md), command-line misuse included.
+    // Errors exit with status 1 (docs/design.md), command-line misuse included.
     let err = fails(&[
         "simulate",
         model("pendulum.msk").to_str().unwrap(),

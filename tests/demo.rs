@@ -157,7 +157,7 @@ fn demo_writes_the_report() {
     let forces = read(&out.join("plots/exp3_forces.svg"));
     assert!(forces.contains("biceps force (N)") && forces.contains("triceps force (N)"));
     assert!(read(&out.join("ode-P2.txt")).contains("switches"));
-    // The structural identifiability of the protocol (issue 4).
+    // The structural identifiability of the protocol.
     assert!(md.contains("Structural identifiability of the thesis protocol"));
     assert!(md.contains("| `k_m1` | unidentifiable | global |"), "{md}");
     let two = read(&out.join("ident-exp2-exp3.json"));

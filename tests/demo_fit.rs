@@ -1,4 +1,4 @@
-//! `msk demo`'s fit and diagnose steps (issue 5) on the bundled example data.
+//! `msk demo`'s fit and diagnose steps on the bundled example data.
 
 use std::process::Command;
 

@@ -1,4 +1,4 @@
-//! Bad input gets a clear error with its location (issue 2): each test
+//! Bad input gets a clear error with its location: each test
 //! compiles a small `.msk` text with one mistake and checks the first
 //! error's message and its exact `file:line:column`. Errors about
 //! command-line arguments (no place in the file) must name the argument.

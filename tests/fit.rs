@@ -1,14 +1,18 @@
-//! `msk fit` (issue 5): data simulated from each bundled model with noise
+//! `msk fit`: data simulated from each bundled model with noise
 //! is fitted and the true values lie within the reported intervals; the
 //! seven-parameter elbow fit on six trials converges from the thesis's three
 //! seeds; data input (msk CSV, Vicon Nexus export with release sync and
 //! averaging) and malformed data.
 
+mod common;
+
+use common::Noise;
 use msk::compile::{Options, compile};
 use msk::data::{self, Table, vicon};
 use msk::diag::Source;
 use msk::eval::Evaluator;
 use msk::fit::{FitOptions, Problem, Seeds, TrialSpec};
+use msk::session::Session;
 use msk::sim::{Inputs, Method, Stepper, grid};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -19,24 +23,6 @@ fn root() -> PathBuf {
 
 fn model_text(name: &str) -> String {
     std::fs::read_to_string(root().join("models").join(name)).expect("model")
-}
-
-/// Deterministic Gaussian noise (xorshift64 and Box-Muller).
-pub struct Noise(u64);
-impl Noise {
-    pub fn new(seed: u64) -> Noise {
-        Noise(seed.wrapping_mul(0x9E3779B97F4A7C15) | 1)
-    }
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    pub fn gauss(&mut self) -> f64 {
-        let (a, b) = (self.uniform(), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    }
 }
 
 /// Simulates `outputs` of a model text on a grid, with noise added.
@@ -128,7 +114,7 @@ fn pendulum_damping_recovered_within_interval() {
         1e-3,
         1,
     );
-    let src = Source::new("models/pendulum.msk", text);
+    let src = Session::from_text("models/pendulum.msk", text).unwrap();
     let opts = FitOptions::default();
     let pb = Problem::new(&src, &[spec("release", t, Some("release"), &[])], &opts).unwrap();
     let r = pb.fit(&opts).unwrap();
@@ -162,7 +148,7 @@ fn columns_of_different_units_are_weighted_by_their_noise() {
     let mut both = a.clone();
     both.names.push("theta_dot".into());
     both.columns.push(b.columns[0].clone());
-    let src = Source::new("models/pendulum.msk", text.clone());
+    let src = Session::from_text("models/pendulum.msk", text.clone()).unwrap();
     let opts = FitOptions::default();
     let fit = |t: Table| {
         let pb = Problem::new(&src, &[spec("release", t, Some("release"), &[])], &opts).unwrap();
@@ -222,7 +208,7 @@ fn double_pendulum_dampings_recovered() {
         1e-3,
         2,
     );
-    let src = Source::new("models/double_pendulum.msk", text);
+    let src = Session::from_text("models/double_pendulum.msk", text).unwrap();
     let opts = FitOptions {
         sets: sets.iter().map(|s| s.to_string()).collect(),
         ..FitOptions::default()
@@ -248,7 +234,7 @@ fn hill_muscle_spring_and_damper_recovered() {
         2e-5,
         3,
     );
-    let src = Source::new("models/hill_modified.msk", text);
+    let src = Session::from_text("models/hill_modified.msk", text).unwrap();
     let opts = FitOptions::default();
     let pb = Problem::new(&src, &[spec("step", t, Some("step"), &[])], &opts).unwrap();
     let r = pb.fit(&opts).unwrap();
@@ -273,7 +259,7 @@ fn classical_hill_three_elements_recovered_from_the_length() {
         2e-5,
         4,
     );
-    let src = Source::new("models/hill_classical.msk", text);
+    let src = Session::from_text("models/hill_classical.msk", text).unwrap();
     let opts = FitOptions::default();
     let pb = Problem::new(&src, &[spec("step", t, Some("step"), &[])], &opts).unwrap();
     let r = pb.fit(&opts).unwrap();
@@ -312,7 +298,7 @@ fn elbow_seven_parameters_six_trials_converge_from_the_thesis_seeds() {
             spec(e, t, Some(e), &[])
         })
         .collect();
-    let src = Source::new("models/elbow.msk", text);
+    let src = Session::from_text("models/elbow.msk", text).unwrap();
     // The thesis's seeds (5.4-5.5): earlier fitted values (here subject
     // P1's Table 5.3 values stand in for the preliminary results), the
     // "physiologically realistic" values, and all zeros.
@@ -378,7 +364,7 @@ fn mae_objective_with_nelder_mead_and_thesis_seeds() {
         1e-3,
         4,
     );
-    let src = Source::new("models/pendulum.msk", text);
+    let src = Session::from_text("models/pendulum.msk", text).unwrap();
     let opts = FitOptions {
         objective: msk::fit::Objective::Mae,
         optimizer: msk::fit::Optimizer::NelderMead,
@@ -387,8 +373,8 @@ fn mae_objective_with_nelder_mead_and_thesis_seeds() {
     };
     let mut pb = Problem::new(&src, &[spec("release", t, Some("release"), &[])], &opts).unwrap();
     // Nelder-Mead updates the progress indicator as LM does.
-    let bar = indicatif::ProgressBar::hidden();
-    pb.progress = Some(bar.clone());
+    let bar = common::Recorded::default();
+    pb.progress = Some(bar.progress());
     let r = pb.fit(&opts).unwrap();
     let c = r.param("c").unwrap().value;
     assert!((c - 0.002).abs() < 0.1 * 0.002, "c {c}");
@@ -494,7 +480,7 @@ fn error_surface_over_two_parameters() {
             )
         })
         .collect();
-    let src = Source::new("models/elbow.msk", text);
+    let src = Session::from_text("models/elbow.msk", text).unwrap();
     let opts = FitOptions {
         objective: msk::fit::Objective::Mae,
         ..FitOptions::default()
@@ -740,7 +726,7 @@ fn vicon_export_synchronised_averaged_and_fitted() {
         .fold(f64::INFINITY, f64::min);
     assert!(best < 2e-3, "rms {best}");
     // Fitting b_arm to the averaged record recovers it.
-    let src = Source::new("models/elbow.msk", text);
+    let src = Session::from_text("models/elbow.msk", text).unwrap();
     let opts = FitOptions {
         estimate: Some(vec!["b_arm".into()]),
         subject: Some("P2".into()),

@@ -1,4 +1,4 @@
-//! Property tests of issue 2, "never a panic on any input". Inputs: random
+//! Property tests of "never a panic on any input". Inputs: random
 //! streams of the language's own tokens; models generated from the
 //! grammar's productions; a one-joint template with every value random;
 //! random byte and word mutations of the bundled models; deeply nested and

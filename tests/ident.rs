@@ -1,22 +1,20 @@
-//! `msk ident`: structural identifiability (issue 4). Verdicts of the
+//! `msk ident`: structural identifiability. Verdicts of the
 //! muscle models, the thesis's first-order example and the elbow protocol,
 //! checked against independent derivations (tests/python/ident_sympy.py
-//! derives each system from the element laws of physics.md with sympy),
+//! derives each system from the element laws of docs/physics.md with sympy),
 //! the exact linearisation against the numerical Jacobian, the transfer
 //! function's rank against Markov parameters, and the command line.
 
 mod common;
 
-use msk::diag::Source;
 use msk::eval::jacobian::Jacobian;
 use msk::eval::{FrictionMode, Modes};
 use msk::ident::field::{Fp, Mat, Rng, ratfunc_mod};
 use msk::ident::poly::{Names, RatFunc};
 use msk::ident::verdict::Verdict;
-use msk::ident::{
-    self, LinearSystem, Options, Report, analyse_linear, analyse_path, analyse_source,
-};
+use msk::ident::{self, LinearSystem, Options, Report, analyse_linear, analyse_path};
 use msk::ir::expr::Node;
+use msk::session::Session;
 use serde_json::Value;
 use std::path::PathBuf;
 use std::process::Command;
@@ -122,7 +120,6 @@ fn modified_hill_stiffness_and_damper_are_global() {
     );
     assert_eq!(r.verdict("k_p"), Some(Verdict::Global));
     assert_eq!(r.verdict("b"), Some(Verdict::Global));
-    assert_same_as_sympy(&r, "hill_modified_x");
 
     // With the mass unknown too, beta gives it (thesis: m = 1/beta).
     let r = analyse("hill_modified.msk", &["step"], &[], &["m"]);
@@ -136,7 +133,6 @@ fn modified_hill_stiffness_and_damper_are_global() {
             .iter()
             .all(|p| p.verdict == Verdict::Global)
     );
-    assert_same_as_sympy(&r, "hill_modified_x_m_unknown");
 }
 
 #[test]
@@ -157,12 +153,11 @@ fn classical_hill_from_the_element_laws() {
         ]
     );
     // Every coefficient positive for positive parameters: stable, unlike
-    // the printed Eqn 4.54 (physics.md's correction).
+    // the printed Eqn 4.54 (docs/physics.md's correction).
     let nominal = r.syms.nominal_point();
     for (_, _, c) in e.tfs[0].named_coefficients().iter().skip(1) {
         assert!(c.eval_f64(&nominal) > 0.0);
     }
-    assert_same_as_sympy(&r, "hill_classical_x_F");
     assert!(
         r.verdicts
             .params
@@ -171,10 +166,7 @@ fn classical_hill_from_the_element_laws() {
     );
 
     // Length alone.
-    let r = analyse("hill_classical.msk", &["step"], &["x"], &[]);
-    assert_same_as_sympy(&r, "hill_classical_x");
     let r = analyse("hill_classical.msk", &["step"], &["x"], &["m"]);
-    assert_same_as_sympy(&r, "hill_classical_x_m_unknown");
     assert!(
         r.verdicts
             .params
@@ -186,14 +178,13 @@ fn classical_hill_from_the_element_laws() {
 #[test]
 fn classical_hill_force_alone_gives_ratios_to_the_mass() {
     let r = analyse("hill_classical.msk", &["step"], &["muscle.force"], &["m"]);
-    assert_same_as_sympy(&r, "hill_classical_F_m_unknown");
     assert!(
         r.verdicts
             .params
             .iter()
             .all(|p| p.verdict == Verdict::Unidentifiable)
     );
-    // physics.md section 5: only k_p/m, k_s/m and b/m.
+    // docs/physics.md section 5: only k_p/m, k_s/m and b/m.
     let mut combos: Vec<&str> = r
         .verdicts
         .combinations
@@ -252,12 +243,11 @@ fn thesis_first_order_example() {
             ("p3".to_string(), "unidentifiable")
         ]
     );
-    assert_same_as_sympy(&r, "first_order");
     let c = &r.verdicts.combinations;
     assert_eq!(c.len(), 1);
     assert_eq!(c[0].expr, "p2*p3");
     assert_eq!(c[0].global, Some(true));
-    // Knowing p2 makes p3 global (and the same from sympy).
+    // Knowing p2 makes p3 global (as in sympy: see below).
     let k = r
         .verdicts
         .if_known
@@ -265,11 +255,50 @@ fn thesis_first_order_example() {
         .find(|k| k.parameters == ["p2"])
         .expect("p2 listed");
     assert_eq!(k.then, Verdict::Global);
-    assert_eq!(sympy()["first_order"]["p2_known"]["p3"], "global");
     // The report says so in words.
     let text = r.text();
     assert!(text.contains("p2*p3 (global)"), "{text}");
     assert!(text.contains("p2 -> the rest global"), "{text}");
+}
+
+/// The hill and first-order verdicts above equal the sympy derivation's.
+#[test]
+#[ignore = "needs Python with sympy (MSK_PYTHON or .venv)"]
+fn hill_and_first_order_verdicts_equal_the_sympy_derivation() {
+    let cases: [(&str, &[&str], &[&str], &str); 6] = [
+        ("hill_modified.msk", &[], &[], "hill_modified_x"),
+        (
+            "hill_modified.msk",
+            &[],
+            &["m"],
+            "hill_modified_x_m_unknown",
+        ),
+        (
+            "hill_classical.msk",
+            &["x", "muscle.force"],
+            &[],
+            "hill_classical_x_F",
+        ),
+        ("hill_classical.msk", &["x"], &[], "hill_classical_x"),
+        (
+            "hill_classical.msk",
+            &["x"],
+            &["m"],
+            "hill_classical_x_m_unknown",
+        ),
+        (
+            "hill_classical.msk",
+            &["muscle.force"],
+            &["m"],
+            "hill_classical_F_m_unknown",
+        ),
+    ];
+    for (file, outputs, estimate, case) in cases {
+        assert_same_as_sympy(&analyse(file, &["step"], outputs, estimate), case);
+    }
+    let r = analyse_linear(&first_order(), ident::DEFAULT_SEED).expect("analysis");
+    assert_same_as_sympy(&r, "first_order");
+    assert_eq!(sympy()["first_order"]["p2_known"]["p3"], "global");
 }
 
 #[test]
@@ -323,6 +352,7 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
 }
 
 #[test]
+#[ignore = "needs Python with sympy (MSK_PYTHON or .venv)"]
 fn elbow_one_posture_identifies_only_sums() {
     let r = analyse("elbow.msk", &["exp3"], &[], &[]);
     let e = &r.experiments[0];
@@ -377,6 +407,7 @@ fn elbow_one_posture_identifies_only_sums() {
 }
 
 #[test]
+#[ignore = "needs Python with sympy (MSK_PYTHON or .venv)"]
 fn elbow_two_postures_as_the_independent_derivation_says() {
     let r = analyse("elbow.msk", &["exp2", "exp3"], &[], &[]);
     assert_eq!(r.experiments.len(), 2);
@@ -445,13 +476,13 @@ output xa, xb
 experiment drive { u = 5 N * step(t - 0.1 s)  duration 2 s }
 experiment both { u = 5 N * step(t - 0.1 s)  v = 3 N * step(t - 0.2 s)  duration 2 s }
 "#;
-    let src = Source::new("two.msk", text);
+    let src = Session::from_text("two.msk", text).unwrap();
     let opts = Options {
         outputs: vec!["xa".into()],
         experiments: vec!["drive".into()],
         ..Options::default()
     };
-    let r = match analyse_source(&src, &opts) {
+    let r = match ident::analyse(&src, &opts) {
         Ok(r) => r,
         Err(e) => panic!("{}", e.render()),
     };
@@ -478,7 +509,7 @@ experiment both { u = 5 N * step(t - 0.1 s)  v = 3 N * step(t - 0.2 s)  duration
         experiments: vec!["drive".into()],
         ..Options::default()
     };
-    let r = analyse_source(&src, &opts).expect("analysis");
+    let r = ident::analyse(&src, &opts).expect("analysis");
     assert_eq!(r.verdict("k_b"), Some(Verdict::Unidentifiable));
     // Measured and driven, it is identified.
     let opts = Options {
@@ -486,7 +517,7 @@ experiment both { u = 5 N * step(t - 0.1 s)  v = 3 N * step(t - 0.2 s)  duration
         experiments: vec!["both".into()],
         ..Options::default()
     };
-    let r = analyse_source(&src, &opts).expect("analysis");
+    let r = ident::analyse(&src, &opts).expect("analysis");
     assert_eq!(r.verdict("k_b"), Some(Verdict::Global));
     assert_eq!(r.verdict("b_b"), Some(Verdict::Global));
 }

@@ -1,4 +1,4 @@
-//! Muscles in isolation (physics.md section 5): step responses of the
+//! Muscles in isolation (docs/physics.md section 5): step responses of the
 //! modified and classical Hill models against their analytic solutions.
 
 mod common;
@@ -147,7 +147,7 @@ fn classical_hill_is_stable_and_the_thesis_sign_of_b_is_not() {
             "eigenvalue {e} of a passive muscle must be stable"
         );
     }
-    // physics.md: thesis Eqn 4.54 equals this model with b -> -b, which has
+    // docs/physics.md: thesis Eqn 4.54 equals this model with b -> -b, which has
     // an eigenvalue at +88.9 for these values.
     let (wrong, _) = classical_linear(2.0, 200.0, 2000.0, -20.0);
     let max_re = wrong

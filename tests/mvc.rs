@@ -108,7 +108,7 @@ fn compare_with_tables(
 
 #[test]
 fn worked_example_p1_flexion() {
-    // physics.md 4: P1 flexion at 57.2 deg, F_measured = -34.8 N,
+    // docs/physics.md 4: P1 flexion at 57.2 deg, F_measured = -34.8 N,
     // d_load 0.255 m, d_crossA 0.2425 m -> x1 = 0.148 m, F_ce1 = 442 N.
     let j = mvc_json("P1", "flexion", &[]);
     let r = &j["rows"][0];
@@ -785,21 +785,10 @@ fn fes_shows_the_thesis_simulated_angles_beside_msk_and_why_they_differ() {
     }
 }
 
-/// Deterministic standard normal deviates (xorshift + Box-Muller).
+/// Deterministic standard normal deviates.
 fn normals(seed: u64, n: usize) -> Vec<f64> {
-    let mut s = seed;
-    let mut uni = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    };
-    (0..n)
-        .map(|_| {
-            let (u, v) = (uni(), uni());
-            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-        })
-        .collect()
+    let mut noise = common::Noise::from_state(seed);
+    (0..n).map(|_| noise.gauss()).collect()
 }
 
 #[test]

@@ -1,6 +1,7 @@
-//! Pendulum and multi-segment chain physics (physics.md sections 1 and 2).
+//! Pendulum and multi-segment chain physics (docs/physics.md sections 1 and 2).
 
 mod common;
+mod reference;
 
 use common::*;
 use msk::eval::Evaluator;
@@ -50,7 +51,7 @@ fn exact_period(theta0: f64) -> f64 {
 fn pendulum_first_period_frequency_is_the_elliptic_value() {
     let c = load("pendulum.msk", None, None, &[]);
     let f = 1.0 / first_period(&c, 1e-10);
-    // physics.md quotes 1.1538 Hz; the elliptic value itself is 1.15372 Hz
+    // docs/physics.md quotes 1.1538 Hz; the elliptic value itself is 1.15372 Hz
     // (Table 4.1's I_pivot = 2.955e-3 kg m^2, g = 9.81 m/s^2).
     assert!((f - 1.1538).abs() < 1e-4, "frequency {f} Hz");
     let exact = 1.0 / exact_period(0.75);
@@ -106,22 +107,12 @@ fn double_pendulum_conserves_energy_over_10_s() {
     assert!(kmax > 0.1 * e0.abs());
 }
 
-/// physics.md section 2 written out by hand, independent of the compiler.
+/// docs/physics.md section 2 written out by hand (tests/reference),
+/// independent of the compiler.
 fn double_pendulum_rhs(x: &[f64], dx: &mut [f64]) {
-    let (ma, mb, a, la, b, g) = (0.139, 0.139, 0.125, 0.25, 0.125, 9.81);
-    let ia = ma * (0.27f64.powi(2) + 0.019f64.powi(2)) / 12.0;
-    let ib = ia;
-    let (ta, tb, wa, wb) = (x[0], x[1], x[2], x[3]);
-    let m11 = ia + ma * a * a + mb * la * la;
-    let m12 = mb * la * b * (ta - tb).cos();
-    let m22 = ib + mb * b * b;
-    let f1 = -mb * la * b * (ta - tb).sin() * wb * wb - (ma * a + mb * la) * g * ta.sin();
-    let f2 = mb * la * b * (ta - tb).sin() * wa * wa - mb * b * g * tb.sin();
-    let det = m11 * m22 - m12 * m12;
-    dx[0] = wa;
-    dx[1] = wb;
-    dx[2] = (m22 * f1 - m12 * f2) / det;
-    dx[3] = (m11 * f2 - m12 * f1) / det;
+    let mut d = [0.0; 4];
+    reference::DoublePendulum::default().rhs(&[x[0], x[1], x[2], x[3]], &mut d);
+    dx.copy_from_slice(&d);
 }
 
 #[test]
@@ -144,7 +135,7 @@ fn double_pendulum_matches_an_independent_implementation() {
             times[k]
         );
     }
-    // The compiled mass matrix itself equals physics.md's M(q) at a state.
+    // The compiled mass matrix itself equals docs/physics.md's M(q) at a state.
     let ev = Evaluator::new(c.model.clone());
     let mut ws = ev.workspace();
     let x = [0.3, -1.1, 0.7, 2.0];

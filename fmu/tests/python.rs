@@ -36,7 +36,8 @@ fn prepared() -> &'static PathBuf {
                 None,
             );
             let names: Vec<String> = names.into_iter().map(String::from).collect();
-            let run = msk::cli::simulate(&c, Method::default(), T_END, DT, &names).unwrap();
+            let run =
+                msk::sim::run_on_grid(&c.model, Method::default(), T_END, DT, &names).unwrap();
             write(
                 &dir.join(format!("{model}.ref.csv")),
                 &names,

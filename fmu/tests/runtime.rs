@@ -318,7 +318,7 @@ fn steps_equal_the_stepper_and_msk_simulate() {
 
     // Free swing: the FMU at 5 ms steps against `msk simulate` (one integration).
     let j = started(&fmu, None, None);
-    let run = msk::cli::simulate(&c, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
+    let run = msk::sim::run_on_grid(&c.model, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
     let mut worst: f64 = 0.0;
     for (k, w) in run.times.windows(2).enumerate() {
         assert_eq!(j.do_step(w[0], w[1] - w[0]), OK);
@@ -343,7 +343,7 @@ fn at_equal_tight_tolerances_the_fmu_equals_msk_simulate_to_1e9() {
         rtol: tol,
         atol: tol * 1e-2,
     };
-    let run = msk::cli::simulate(&c, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
+    let run = msk::sim::run_on_grid(&c.model, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
     let mut worst: f64 = 0.0;
     for (k, w) in run.times.windows(2).enumerate() {
         assert_eq!(j.do_step(w[0], w[1] - w[0]), OK);
@@ -927,7 +927,14 @@ fn msk_run_drives_any_fmu() {
         },
     )
     .unwrap();
-    let sim = msk::cli::simulate(&c, Method::default(), 1.0, 0.01, &["theta".to_string()]).unwrap();
+    let sim = msk::sim::run_on_grid(
+        &c.model,
+        Method::default(),
+        1.0,
+        0.01,
+        &["theta".to_string()],
+    )
+    .unwrap();
     let k = r.names.iter().position(|n| n == "theta").unwrap();
     for (a, b) in r.rows.iter().zip(&sim.rows) {
         assert!((a[k] - b[0]).abs() < 1e-6);

@@ -56,7 +56,7 @@ pub fn fit_step(cx: &mut Ctx) -> Result<Outcome> {
         seeds: Seeds::Thesis,
         ..FitOptions::default()
     };
-    let pb = Problem::new(&cx.source, &specs, &opts)?;
+    let pb = Problem::new(&cx.session, &specs, &opts)?;
     let res = pb.fit(&opts)?;
     plot_fit(&cx.out.join("plots/fit.svg"), &pb, &res.x)?;
     // Thesis Fig 5.12: the MAE over k_m1 and k_m2, others at the fit.
@@ -64,7 +64,7 @@ pub fn fit_step(cx: &mut Ctx) -> Result<Outcome> {
         objective: Objective::Mae,
         ..opts.clone()
     };
-    let pb_mae = Problem::new(&cx.source, &specs, &mae_opts)?;
+    let pb_mae = Problem::new(&cx.session, &specs, &mae_opts)?;
     plot_surface(
         &cx.out.join("plots/error_surface.svg"),
         &pb_mae,
@@ -133,6 +133,24 @@ pub fn fit_step(cx: &mut Ctx) -> Result<Outcome> {
             loose.join(", ")
         )
     });
+    if !cx.structural.is_empty() {
+        // The identifiability step ran first: its verdicts beside these.
+        let practical: Vec<(String, String)> = res
+            .params
+            .iter()
+            .map(|p| {
+                let v = if p.identifiable {
+                    "pinned down"
+                } else {
+                    "loose"
+                };
+                (p.name.clone(), v.to_string())
+            })
+            .collect();
+        s.text("Structural and practical identifiability side by side:");
+        s.blocks
+            .push(super::demo_ident::side_by_side(&cx.structural, &practical));
+    }
     s.figure(
         "plots/fit.svg",
         "Measured and simulated elbow angle and the residual, per trial",
@@ -164,7 +182,7 @@ pub fn diagnose_step(cx: &mut Ctx) -> Result<Outcome> {
         },
         ..DiagnoseOptions::default()
     };
-    let d = diagnose(&cx.source, &[spec], &opts)?;
+    let d = diagnose(&cx.session, &[spec], &opts)?;
     let aug = cx.out.join("elbow_augmented.msk");
     std::fs::write(&aug, &d.augmented)
         .map_err(|e| Error::msg(format!("{}: cannot write: {e}", aug.display())))?;
@@ -208,7 +226,7 @@ pub fn diagnose_step(cx: &mut Ctx) -> Result<Outcome> {
         rows,
     );
     let added: Vec<&str> = {
-        let before: Vec<&str> = cx.source.text.lines().collect();
+        let before: Vec<&str> = cx.session.source().text.lines().collect();
         d.augmented
             .lines()
             .filter(|l| !before.contains(l))

@@ -1,10 +1,9 @@
 //! The demo's identifiability step: structural verdicts (`msk ident`) for
 //! the thesis protocol, one experiment, two, and all of them.
 //!
-//! Hook for the practical side (issue 5, `msk fit`): the structural
-//! verdicts are left in `Ctx::structural`; a fit step that runs after this
-//! one renders both with [`side_by_side`], and one that runs before leaves
-//! its verdicts in `Ctx::practical`, which this step then shows as a column.
+//! The structural verdicts are left in `Ctx::structural`, for the fit step
+//! (which runs after this one) to show beside its practical ones with
+//! [`side_by_side`].
 
 use super::demo::{Ctx, Outcome};
 use crate::diag::Result;
@@ -74,7 +73,7 @@ pub fn ident_step(cx: &mut Ctx) -> Result<Outcome> {
          passive parameters before anyone is measured? Each free-fall trial is linearised exactly at the forearm's rest \
          angle (the equilibrium at the subject's tabulated values, read to 0.01 deg), the release from the start angle is \
          an initial condition about it, and the coefficients of the normalised Laplace-domain responses of every trial \
-         are stacked (thesis 4.2.4; physics.md section 5)."
+         are stacked (thesis 4.2.4; docs/physics.md section 5)."
     ));
     let mut reports: Vec<(String, Report, f64, String)> = Vec::new();
     for (label, exps, file) in PROTOCOLS {
@@ -84,7 +83,7 @@ pub fn ident_step(cx: &mut Ctx) -> Result<Outcome> {
             ..Options::default()
         };
         let t0 = Instant::now();
-        let r = ident::analyse_source(&cx.source, &opts)?;
+        let r = ident::analyse(&cx.session, &opts)?;
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         crate::report::write_file(&cx.out.join(format!("{file}.md")), &r.markdown())?;
         let json = serde_json::to_string_pretty(&r.json())
@@ -181,10 +180,6 @@ pub fn ident_step(cx: &mut Ctx) -> Result<Outcome> {
         .iter()
         .map(|n| (n.clone(), cell(last, &last.verdicts, n)))
         .collect();
-    if let Some(p) = &cx.practical {
-        sec.text("The whole protocol, structural and practical verdicts side by side:");
-        sec.blocks.push(side_by_side(&cx.structural, p));
-    }
     let count = |r: &Report| {
         r.verdicts
             .params

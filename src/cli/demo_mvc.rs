@@ -2,7 +2,6 @@
 //! elbow with the thesis's own data (tests/data/mvc).
 
 use super::demo::{Ctx, Outcome};
-use crate::compile::{self, Options};
 use crate::diag::{Error, Result};
 use crate::mvc::{self, CurveKind, Direction, Rig, fes};
 use crate::report::Section;
@@ -61,13 +60,7 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
     let mut flags = Vec::new();
     let mut n_flags = 0;
     for s in ["P1", "P2", "P3", "P6", "P7"] {
-        let c = compile::compile(
-            &cx.source,
-            &Options {
-                subject: Some(s.into()),
-                ..Options::default()
-            },
-        )?;
+        let c = cx.session.variant(Some(s), None, &[])?;
         let mut panels = Vec::new();
         for d in [Direction::Flexion, Direction::Extension] {
             let r = rig_rows
@@ -118,7 +111,7 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
             std::fs::create_dir_all(cx.out.join("mvc"))
                 .map_err(|e| Error::msg(format!("cannot create mvc folder: {e}")))?;
             crate::report::write_file(&cx.out.join(&csv), &an.csv())?;
-            panels.extend(an.panels(s));
+            panels.extend(super::mvc_plot::analysis_panels(&an, s));
         }
         let file = format!("plots/mvc_{}.svg", s.to_lowercase());
         plot::write_svg(&cx.out.join(&file), &panels)?;
@@ -159,14 +152,9 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
     let mut fes_table = Vec::new();
     for r in &fes_rows {
         let s = r[0].as_str();
-        let c = compile::compile(
-            &cx.source,
-            &Options {
-                subject: Some(s.into()),
-                experiment: Some(format!("fes_{}", s.to_lowercase())),
-                sets: Vec::new(),
-            },
-        )?;
+        let c = cx
+            .session
+            .variant(Some(s), Some(&format!("fes_{}", s.to_lowercase())), &[])?;
         let mut opts = fes::Options {
             isometric: Some(fes::Isometric {
                 angle: num(r, 3)?.to_radians(),
@@ -199,7 +187,7 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
         }
         let rep = fes::run(&c, &opts)?;
         let file = format!("plots/fes_{}.svg", s.to_lowercase());
-        plot::write_svg(&cx.out.join(&file), &[rep.panel()])?;
+        plot::write_svg(&cx.out.join(&file), &[super::mvc_plot::fes_panel(&rep)])?;
         sec.code(rep.text());
         sec.figure(
             file,

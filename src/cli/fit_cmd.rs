@@ -1,13 +1,13 @@
-//! `msk fit` and `msk diagnose` (contracts in design.md).
+//! `msk fit` and `msk diagnose` (contracts in docs/design.md).
 
+use crate::compile::session::Session;
 use crate::data::{self, LoadOptions};
-use crate::diag::{Error, Result, Source};
+use crate::diag::{Error, Result};
 use crate::diagnose::{self, DiagnoseOptions};
 use crate::fit::{FitOptions, FitResult, Objective, Optimizer, Problem, Seeds, TrialSpec};
 use crate::report::plot::{self, Panel, Series};
 use clap::Args;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 #[derive(Args, Debug, Clone)]
 pub struct FitArgs {
@@ -120,21 +120,14 @@ fn parse_data_arg(s: &str) -> (String, Option<usize>, Option<String>) {
     }
 }
 
-fn angle_name(source: &Arc<Source>, subject: &Option<String>) -> Option<String> {
-    let c = crate::compile::compile(
-        source,
-        &crate::compile::Options {
-            subject: subject.clone(),
-            ..Default::default()
-        },
-    )
-    .ok()?;
+fn angle_name(session: &Session, subject: &Option<String>) -> Option<String> {
+    let c = session.variant(subject.as_deref(), None, &[]).ok()?;
     c.model.states.first().map(|s| s.name.clone())
 }
 
 /// The trials of the command line.
-pub fn trial_specs(a: &FitArgs, source: &Arc<Source>) -> Result<Vec<TrialSpec>> {
-    let angle = angle_name(source, &a.subject);
+pub fn trial_specs(a: &FitArgs, session: &Session) -> Result<Vec<TrialSpec>> {
+    let angle = angle_name(session, &a.subject);
     let mut specs = Vec::new();
     let load = |path: &Path, packet: Option<usize>, sync: bool| {
         data::load(
@@ -212,7 +205,7 @@ pub fn trial_specs(a: &FitArgs, source: &Arc<Source>) -> Result<Vec<TrialSpec>> 
             "no data: give --data FILE[@EXPERIMENT] or --trials T.toml",
         ));
     }
-    require_experiments(&specs, source)?;
+    require_experiments(&specs, session)?;
     // Labels must be unique (per-trial parameters are named after them).
     for i in 0..specs.len() {
         if specs[..i].iter().any(|s| s.label == specs[i].label) {
@@ -224,16 +217,11 @@ pub fn trial_specs(a: &FitArgs, source: &Arc<Source>) -> Result<Vec<TrialSpec>> 
 
 /// With several experiments in the model, every trial must name one:
 /// falling back to the default would fit against the wrong settings.
-fn require_experiments(specs: &[TrialSpec], source: &Arc<Source>) -> Result<()> {
+fn require_experiments(specs: &[TrialSpec], session: &Session) -> Result<()> {
     let Some(unbound) = specs.iter().find(|s| s.experiment.is_none()) else {
         return Ok(());
     };
-    let file = crate::syntax::parse(source)?;
-    let names: Vec<&str> = file
-        .experiments
-        .iter()
-        .map(|e| e.name.name.as_str())
-        .collect();
+    let names = session.experiments();
     if names.len() <= 1 {
         return Ok(());
     }
@@ -241,7 +229,7 @@ fn require_experiments(specs: &[TrialSpec], source: &Arc<Source>) -> Result<()> 
         "trial `{}` ({}) names no experiment, and `{}` has {}: {}",
         unbound.label,
         unbound.table.source,
-        source.name,
+        session.source().name,
         names.len(),
         names.join(", ")
     ))
@@ -325,7 +313,7 @@ pub fn fit_options(a: &FitArgs) -> Result<FitOptions> {
         objective,
         optimizer,
         seeds,
-        progress: show_progress(a),
+        progress: show_progress(a).then(|| super::spinner(false)),
         max_iter: 100,
     })
 }
@@ -346,12 +334,6 @@ fn check_svg(p: &Path) -> Result<()> {
 fn show_progress(a: &FitArgs) -> bool {
     use std::io::IsTerminal;
     !a.json && std::io::stderr().is_terminal()
-}
-
-fn read_source(p: &Path) -> Result<Arc<Source>> {
-    let text = std::fs::read_to_string(p)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", p.display())))?;
-    Ok(Source::new(p.display().to_string(), text))
 }
 
 /// Measured vs simulated and the residual, one pair of panels per trial.
@@ -445,10 +427,10 @@ pub fn plot_surface(path: &Path, pb: &Problem, res: &FitResult, names: &[String]
 }
 
 pub fn fit(a: &FitArgs) -> Result<()> {
-    let source = read_source(&a.file)?;
-    let specs = trial_specs(a, &source)?;
+    let session = Session::from_path(&a.file)?;
+    let specs = trial_specs(a, &session)?;
     let opts = fit_options(a)?;
-    let pb = Problem::new(&source, &specs, &opts)?;
+    let pb = Problem::new(&session, &specs, &opts)?;
     let res = pb.fit(&opts)?;
     if let Some(p) = &a.plot {
         plot_fit(p, &pb, &res.x)?;
@@ -475,23 +457,19 @@ pub fn fit(a: &FitArgs) -> Result<()> {
 }
 
 pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
-    let source = read_source(&a.fit.file)?;
-    let specs = trial_specs(&a.fit, &source)?;
+    let session = Session::from_path(&a.fit.file)?;
+    let specs = trial_specs(&a.fit, &session)?;
     let mut fo = fit_options(&a.fit)?;
     // One indicator for the whole diagnosis rather than one per refit.
-    fo.progress = false;
-    let progress = show_progress(&a.fit).then(|| {
-        let b = crate::fit::progress_spinner();
-        b.enable_steady_tick(std::time::Duration::from_millis(120));
-        b
-    });
+    fo.progress = None;
+    let progress = show_progress(&a.fit).then(|| super::spinner(true));
     let opts = DiagnoseOptions {
         fit: fo,
         max_effects: a.max_effects,
         progress,
         ..DiagnoseOptions::default()
     };
-    let d = diagnose::diagnose(&source, &specs, &opts);
+    let d = diagnose::diagnose(&session, &specs, &opts);
     if let Some(b) = &opts.progress {
         b.finish_and_clear();
     }
@@ -501,7 +479,7 @@ pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
             .map_err(|e| Error::msg(format!("{}: cannot write: {e}", o.display())))?;
     }
     if let Some(p) = &a.fit.plot {
-        let src = Source::new(a.fit.file.display().to_string(), d.augmented.clone());
+        let augmented = Session::from_text(a.fit.file.display().to_string(), d.augmented.clone())?;
         let mut fo = opts.fit.clone();
         if let Some(list) = &mut fo.estimate {
             for p in &d.fit.params {
@@ -510,7 +488,7 @@ pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
                 }
             }
         }
-        let pb = Problem::new(&src, &specs, &fo)?;
+        let pb = Problem::new(&augmented, &specs, &fo)?;
         let x: Vec<f64> = pb
             .vars
             .iter()

@@ -63,10 +63,8 @@ pub fn build(a: &BuildArgs) -> Result<()> {
 /// A `--set` value in SI: `NAME=VALUE[unit]`; a coordinate name means its
 /// start value (`theta=45deg` is `theta.start`).
 fn parse_set(md: &host::ModelDescription, s: &str) -> Result<(String, f64)> {
-    let (name, value) = s
-        .split_once('=')
+    let (name, value) = crate::syntax::split_assignment(s)
         .ok_or_else(|| Error::msg(format!("--set {s}: expected NAME=VALUE")))?;
-    let name = name.trim();
     // parse_quantity returns the value in SI.
     let (si, unit) = crate::syntax::parse_quantity(value.trim())
         .map_err(|e| Error::msg(format!("--set {s}: {e}")))?;

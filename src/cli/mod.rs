@@ -1,4 +1,4 @@
-//! The `msk` command line (contracts in design.md).
+//! The `msk` command line (contracts in docs/design.md).
 
 mod demo;
 mod demo_fit;
@@ -9,11 +9,11 @@ mod fit_cmd;
 mod fmu_cmd;
 mod ident_cmd;
 mod mvc_cmd;
+mod mvc_plot;
 
 use crate::compile::{self, Compiled, Options};
 use crate::diag::{Error, Result};
-use crate::eval::Evaluator;
-use crate::sim::{self, Inputs, Method, Stepper};
+use crate::sim::{self, Method};
 use crate::units::Dim;
 use clap::{Args, Parser, Subcommand};
 use std::io::Write;
@@ -161,7 +161,7 @@ pub fn run(cli: Cli) -> Result<()> {
             } else {
                 outputs
             };
-            let run = simulate(&c, method, t_end, dt, &names)?;
+            let run = sim::run_on_grid(&c.model, method, t_end, dt, &names)?;
             for w in &run.warnings {
                 eprintln!("warning: {w}");
             }
@@ -241,90 +241,10 @@ fn parse_method(name: &str, rtol: f64, atol: Option<f64>, step: &str) -> Result<
     }
 }
 
-/// A finished simulation sampled on a grid.
-pub struct Run {
-    pub times: Vec<f64>,
-    pub rows: Vec<Vec<f64>>,
-    pub warnings: Vec<String>,
-    pub stats: sim::Stats,
-}
-
-/// Simulates a compiled model from its start state over [0, t_end].
-pub fn simulate(
-    c: &Compiled,
-    method: Method,
-    t_end: f64,
-    dt: f64,
-    names: &[String],
-) -> Result<Run> {
-    let ev = Evaluator::new(c.model.clone());
-    let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, method)?;
-    st.advance_to(t_end)?;
-    let times = sim::grid(0.0, t_end, dt);
-    let sol = st.solution();
-    let rows = sol.sample(&times, names)?;
-    let mut warnings = Vec::new();
-    // Geometry was checked over the declared ranges only: scan the dense
-    // solution (not just the output grid) for an excursion.
-    let mut x = Vec::new();
-    let scan = sim::grid(0.0, t_end, dt.min(1e-3));
-    for (i, &(lo, hi)) in c
-        .model
-        .ranges
-        .iter()
-        .enumerate()
-        .filter_map(|(i, r)| r.as_ref().map(|r| (i, r)))
-    {
-        let angle = c.model.states[i].unit.dim == Dim::ANGLE;
-        let show = |v: f64| {
-            if angle {
-                format!("{:.1} deg", v.to_degrees())
-            } else {
-                format!("{v:.4} m")
-            }
-        };
-        let mut first: Option<f64> = None;
-        let (mut qmin, mut qmax) = (f64::INFINITY, f64::NEG_INFINITY);
-        for &t in &scan {
-            sol.state_at(t, &mut x);
-            let q = x[i];
-            qmin = qmin.min(q);
-            qmax = qmax.max(q);
-            if first.is_none() && (q < lo - 1e-9 || q > hi + 1e-9) {
-                first = Some(t);
-            }
-        }
-        if let Some(t) = first {
-            warnings.push(format!(
-                "`{}` left its declared range [{}, {}] at t = {t:.3} s (it spans {} to {}); the geometry was only checked inside the range",
-                c.model.states[i].name,
-                show(lo),
-                show(hi),
-                show(qmin),
-                show(qmax)
-            ));
-        }
-    }
-    Ok(Run {
-        times,
-        rows,
-        warnings,
-        stats: st.stats,
-    })
-}
-
 fn check(m: &ModelArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&m.file)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", m.file.display())))?;
-    let source = crate::diag::Source::new(m.file.display().to_string(), text);
+    let session = crate::session::Session::from_path(&m.file)?;
     // Which subjects and experiments to check: all, unless one is named.
-    let first = compile::compile(
-        &source,
-        &Options {
-            subject: m.subject.clone(),
-            ..Options::default()
-        },
-    )?;
+    let first = session.variant(m.subject.as_deref(), None, &[])?;
     let subjects: Vec<Option<String>> = match &m.subject {
         Some(s) => vec![Some(s.clone())],
         None if first.subjects.is_empty() => vec![None],
@@ -337,16 +257,9 @@ fn check(m: &ModelArgs) -> Result<()> {
     let mut errors: Option<Error> = None;
     for s in &subjects {
         for e in &experiments {
-            match compile::compile(
-                &source,
-                &Options {
-                    subject: s.clone(),
-                    experiment: e.clone(),
-                    sets: vec![],
-                },
-            ) {
+            match session.variant(s.as_deref(), e.as_deref(), &[]) {
                 Ok(c) => {
-                    for w in c.warnings {
+                    for w in c.warnings.iter().cloned() {
                         let who = s.clone().unwrap_or_default();
                         match warnings.iter_mut().find(|(d, _)| *d == w) {
                             Some((_, list)) => {
@@ -397,7 +310,10 @@ fn check(m: &ModelArgs) -> Result<()> {
         return Err(e);
     }
     if !warnings.is_empty() {
-        eprint!("{}", crate::diag::render_all(Some(&source), &warnings));
+        eprint!(
+            "{}",
+            crate::diag::render_all(Some(session.source()), &warnings)
+        );
     }
     let md = &first.model;
     let n_est = md
@@ -435,6 +351,26 @@ fn ode(m: &ModelArgs, experiment: Option<String>, json: bool) -> Result<()> {
     } else {
         stdout(&crate::ir::print::model_text(&c.model))
     }
+}
+
+/// A spinner on stderr drawing a library computation's progress updates
+/// (`ticking`: it also turns while no update comes).
+pub fn spinner(ticking: bool) -> crate::progress::Progress {
+    use crate::progress::Update;
+    let pb = indicatif::ProgressBar::new_spinner();
+    pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {msg}") {
+        pb.set_style(style);
+    }
+    if ticking {
+        pb.enable_steady_tick(std::time::Duration::from_millis(120));
+    }
+    crate::progress::Progress::new(move |u| match u {
+        Update::Message(m) => pb.set_message(m.to_string()),
+        Update::Position(n) => pb.set_position(n),
+        Update::Inc(n) => pb.inc(n),
+        Update::Finished => pb.finish_and_clear(),
+    })
 }
 
 /// Writes to standard output. A reader that closed the pipe early

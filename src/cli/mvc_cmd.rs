@@ -3,6 +3,7 @@
 
 use super::{compile_file, stdout};
 use crate::compile::Options;
+use crate::compile::session::Session;
 use crate::diag::{Error, Result};
 use crate::mvc::{self, CurveKind, Direction, Rig, fes};
 use crate::units::Dim;
@@ -171,14 +172,8 @@ pub fn mvc(a: &MvcArgs) -> Result<()> {
     let data = mvc::read_csv(&a.data)?;
     // Only the geometry is used: the checker's warnings about dynamics
     // (inertia tables, start states) are not this command's business.
-    let c = crate::compile::compile_path(
-        &a.model,
-        &Options {
-            subject: a.subject.clone(),
-            experiment: None,
-            sets: a.sets.clone(),
-        },
-    )?;
+    let session = Session::from_path(&a.model)?;
+    let c = session.variant(a.subject.as_deref(), None, &a.sets)?;
     let mut opts = mvc::Options::new(direction, rig);
     opts.muscle = a.muscle.clone();
     opts.coordinate = a.coordinate.clone();
@@ -190,7 +185,7 @@ pub fn mvc(a: &MvcArgs) -> Result<()> {
     opts.fit = a.fit.as_deref().map(CurveKind::parse).transpose()?;
     opts.source = Some(a.data.display().to_string());
     for t in &a.param_sd {
-        let (name, v) = t.split_once('=').ok_or_else(|| {
+        let (name, v) = crate::syntax::split_assignment(t).ok_or_else(|| {
             Error::msg(format!(
                 "--param-sd {t}: expected NAME=VALUE, e.g. d11=3.2mm"
             ))
@@ -211,7 +206,7 @@ pub fn mvc(a: &MvcArgs) -> Result<()> {
     let an = mvc::analyse(&c, &data, &opts)?;
     if let Some(p) = &a.plot {
         let label = an.subject.clone().unwrap_or_default();
-        crate::report::plot::write_svg(p, &an.panels(&label))?;
+        crate::report::plot::write_svg(p, &super::mvc_plot::analysis_panels(&an, &label))?;
     }
     if let (Some(path), Some(fit)) = (&a.write, &an.fit) {
         let what = format!(
@@ -220,7 +215,7 @@ pub fn mvc(a: &MvcArgs) -> Result<()> {
             direction.name(),
             a.data.display()
         );
-        let text = mvc::write_fitted(&c, &an.muscle, fit, &what)?;
+        let text = mvc::write_fitted(&session, &an.muscle, fit, &what)?;
         crate::report::write_file(path, &text)?;
     }
     if a.json {
@@ -324,7 +319,7 @@ pub fn fes(a: &FesArgs) -> Result<()> {
         .map(|s| (format!("compared scale {s}"), *s))
         .collect();
     for t in &a.thesis_sim {
-        let (sc, ang) = t.split_once('=').ok_or_else(|| {
+        let (sc, ang) = crate::syntax::split_assignment(t).ok_or_else(|| {
             Error::msg(format!(
                 "--thesis-sim {t}: expected SCALE=ANGLE, e.g. 1=7.15deg"
             ))
@@ -344,7 +339,7 @@ pub fn fes(a: &FesArgs) -> Result<()> {
     }
     let r = fes::run(&c, &opts)?;
     if let Some(p) = &a.plot {
-        crate::report::plot::write_svg(p, &[r.panel()])?;
+        crate::report::plot::write_svg(p, &[super::mvc_plot::fes_panel(&r)])?;
     }
     if a.json {
         let s = serde_json::to_string(&r).map_err(|e| Error::msg(format!("JSON: {e}")))?;

@@ -16,6 +16,7 @@ mod muscles;
 pub mod names;
 mod params;
 mod sanity;
+pub mod session;
 
 use crate::diag::{Diagnostic, Error, Result, Source};
 use crate::ir::expr::{Dag, Leaves, NodeId};
@@ -29,7 +30,7 @@ use std::sync::Arc;
 
 /// What to compile: which subject and experiment, and `--set` overrides
 /// (`NAME=VALUE` with a unit).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Hash)]
 pub struct Options {
     pub subject: Option<String>,
     pub experiment: Option<String>,
@@ -61,8 +62,12 @@ pub fn compile_path(path: &Path, opts: &Options) -> Result<Compiled> {
 
 /// Compiles source text.
 pub fn compile(source: &Arc<Source>, opts: &Options) -> Result<Compiled> {
-    let file = syntax::parse(source)?;
-    let mut cx = Ctx::new(source, &file);
+    compile_parsed(source, &syntax::parse(source)?, opts)
+}
+
+/// Compiles a file already parsed from `source` (its spans index it).
+pub fn compile_parsed(source: &Arc<Source>, file: &File, opts: &Options) -> Result<Compiled> {
+    let mut cx = Ctx::new(source, file);
     cx.run(opts)?;
     let errors = cx.diags.iter().any(|d| d.is_error());
     if errors {
@@ -104,42 +109,86 @@ pub(crate) enum Override {
     Value(f64, Option<crate::units::Unit>, String),
 }
 
+/// The state of one compilation. The stages of `Ctx::run` fill it in
+/// order; each group of fields below names the stage that writes it (as
+/// mjdata.h does), and later stages only read it. `finish` moves the
+/// results into the `ir::Model`.
 pub(crate) struct Ctx<'a> {
+    // --- Inputs (set by `Ctx::new`, never written).
     pub src: Arc<Source>,
     pub file: &'a File,
+
+    // --- Written by every stage.
+    /// Errors and warnings, in the order found.
     pub diags: Vec<Diagnostic>,
+    /// The expression DAG every stage appends to (hash-consed).
     pub dag: Dag,
+
+    // --- Written by `collect_names` (mod.rs): the name table.
+    /// Every global name with its kind and declaration.
+    pub name_kinds: HashMap<String, (&'static str, Span)>,
+    /// Parameters (value NaN until `resolve_params`), one per declared or
+    /// subject-set name.
     pub params: Vec<Param>,
+    /// For each parameter, its `param` declaration (None: set in a subject).
     pub param_decl: Vec<Option<usize>>,
-    pub param_done: Vec<params::Resolution>,
+    /// What a name means in an expression. Parameters and lets here;
+    /// coordinates (`build_tree`), muscle and input quantities
+    /// (`build_muscles`, `build_torque_inputs`) and sensors
+    /// (`build_sensors`) are added by the stages that define them.
     pub bindings: HashMap<String, Binding>,
-    pub let_values: Vec<Option<(NodeId, Dim)>>,
-    pub let_busy: Vec<bool>,
-    pub pending_dynamic: HashSet<String>,
-    pub switches: Vec<Switch>,
-    pub states: Vec<State>,
-    pub inputs: Vec<Input>,
-    pub quantities: Vec<Quantity>,
-    pub frictions: Vec<Friction>,
-    pub coords: Vec<Coord>,
+
+    // --- Written by `select`, `apply_sets` and `resolve_params` (params.rs).
     pub subject: Option<usize>,
     pub experiment: Option<usize>,
+    /// Start values and signals from the experiment and `--set`.
     pub overrides: HashMap<String, (Override, Option<Span>)>,
-    pub mech: mechanics::Mechanics,
-    pub forces: Vec<NodeId>,
-    pub other_derivs: Vec<NodeId>,
-    pub outputs: Vec<String>,
-    pub ranges: Vec<(f64, f64)>,
-    pub declared_ranges: Vec<Option<(f64, f64)>>,
-    pub duration: Option<f64>,
     pub duration_expr: Option<Expr>,
-    pub geometry: Vec<sanity::GeomCheck>,
-    pub elastic: Vec<NodeId>,
-    pub name_kinds: HashMap<String, (&'static str, Span)>,
+    pub duration: Option<f64>,
+    /// Progress of each parameter's resolution (cycle detection).
+    pub param_done: Vec<params::Resolution>,
+
+    // --- Written by `lower` (lower.rs) while any stage lowers expressions.
+    /// Each `let`'s lowered value, once lowered, and the ones in progress.
+    pub let_values: Vec<Option<(NodeId, Dim)>>,
+    pub let_busy: Vec<bool>,
     /// Depth of nested `lower` calls: expression levels plus the `let`s and
     /// parameters resolved inside each other. Bounded by `MAX_CHAIN`, so a
     /// long chain of definitions is an error, not a stack overflow.
     pub chain: usize,
+    /// Switches (`if`, `max`, slack, limits) in the order created.
+    pub switches: Vec<Switch>,
+
+    // --- Written by `build_gravity`, `build_tree`, `build_bodies`,
+    // `build_joint_torques` and `build_equations` (mechanics.rs).
+    /// Kinematics, masses and the mass matrix.
+    pub mech: mechanics::Mechanics,
+    /// One per joint with a coordinate, in state order.
+    pub coords: Vec<Coord>,
+    /// Coordinate ranges the geometry is checked over (a full turn for an
+    /// undeclared hinge range), and the declared ones (for the IR).
+    pub ranges: Vec<(f64, f64)>,
+    pub declared_ranges: Vec<Option<(f64, f64)>>,
+    pub frictions: Vec<Friction>,
+
+    // --- Written by the mechanics and by `build_muscles`,
+    // `build_torque_inputs` (muscles.rs, mechanics.rs).
+    pub states: Vec<State>,
+    pub inputs: Vec<Input>,
+    /// Generalised forces, one per coordinate.
+    pub forces: Vec<NodeId>,
+    /// Derivatives of the states after the coordinates and velocities.
+    pub other_derivs: Vec<NodeId>,
+    pub quantities: Vec<Quantity>,
+    /// Elastic energies, summed into `energy.*`.
+    pub elastic: Vec<NodeId>,
+    /// Muscle-path geometry for `sanity` to check over the ranges.
+    pub geometry: Vec<sanity::GeomCheck>,
+    /// Sensors being lowered (a sensor may not read itself).
+    pub pending_dynamic: HashSet<String>,
+
+    // --- Written by `build_outputs` (sanity.rs).
+    pub outputs: Vec<String>,
 }
 
 /// The deepest nesting of expression levels, `let`s and parameters lowered:
@@ -246,56 +295,75 @@ impl<'a> Ctx<'a> {
 
     /// Every global name once; bindings for parameters and lets.
     fn collect_names(&mut self) {
-        let f = self.file;
         let mut seen: HashMap<String, (&'static str, Span)> = HashMap::new();
-        let mut declare = |cx: &mut Ctx, name: &Ident, kind: &'static str| {
-            if ["t", "pi", "energy", "gravity"].contains(&name.name.as_str()) {
-                cx.push(
-                    Diagnostic::error(format!(
-                        "`{}` is reserved and cannot name a {kind}",
-                        name.name
-                    ))
-                    .at(name.span)
-                    .help("`t` is time, `pi` the constant, `energy.*` and `gravity.*` are outputs"),
-                );
-                return;
-            }
-            if let Some((k, sp)) = seen.get(&name.name) {
-                let (l, c) = cx.src.line_col(sp.start);
-                cx.push(
-                    Diagnostic::error(format!(
-                        "duplicate name `{}`: already declared as a {k} at line {l}",
-                        name.name
-                    ))
-                    .at(name.span)
-                    .label("declared again here")
-                    .help(format!(
-                        "the first declaration is at {}:{l}:{c}; names must be unique in a model",
-                        cx.src.name
-                    )),
-                );
-            } else {
-                seen.insert(name.name.clone(), (kind, name.span));
-            }
-        };
+        self.declare_globals(&mut seen);
+        let implicit = self.subject_values(&seen);
+        self.check_subject_estimates(&seen);
+        self.check_duplicate_blocks();
+        self.name_kinds = seen;
+        self.declare_params(implicit);
+    }
+
+    /// Declares one global name of a kind; a reserved or repeated name is
+    /// an error.
+    fn declare(
+        &mut self,
+        seen: &mut HashMap<String, (&'static str, Span)>,
+        name: &Ident,
+        kind: &'static str,
+    ) {
+        if ["t", "pi", "energy", "gravity"].contains(&name.name.as_str()) {
+            self.push(
+                Diagnostic::error(format!(
+                    "`{}` is reserved and cannot name a {kind}",
+                    name.name
+                ))
+                .at(name.span)
+                .help("`t` is time, `pi` the constant, `energy.*` and `gravity.*` are outputs"),
+            );
+            return;
+        }
+        if let Some((k, sp)) = seen.get(&name.name) {
+            let (l, c) = self.src.line_col(sp.start);
+            self.push(
+                Diagnostic::error(format!(
+                    "duplicate name `{}`: already declared as a {k} at line {l}",
+                    name.name
+                ))
+                .at(name.span)
+                .label("declared again here")
+                .help(format!(
+                    "the first declaration is at {}:{l}:{c}; names must be unique in a model",
+                    self.src.name
+                )),
+            );
+        } else {
+            seen.insert(name.name.clone(), (kind, name.span));
+        }
+    }
+
+    /// The names the file declares: parameters, lets, segments, joints and
+    /// their coordinates, muscles, inputs and sensors.
+    fn declare_globals(&mut self, seen: &mut HashMap<String, (&'static str, Span)>) {
+        let f = self.file;
         for p in &f.params {
-            declare(self, &p.name, "parameter");
+            self.declare(seen, &p.name, "parameter");
         }
         for l in &f.lets {
-            declare(self, &l.name, "let");
+            self.declare(seen, &l.name, "let");
         }
         for s in &f.segments {
-            declare(self, &s.name, "segment");
+            self.declare(seen, &s.name, "segment");
         }
         for j in &f.joints {
-            declare(self, &j.name, "joint");
+            self.declare(seen, &j.name, "joint");
             if let Some(c) = &j.coordinate {
-                declare(self, &c.name, "coordinate");
+                self.declare(seen, &c.name, "coordinate");
                 let dot = Ident {
                     name: format!("{}_dot", c.name.name),
                     span: c.name.span,
                 };
-                declare(self, &dot, "coordinate velocity");
+                self.declare(seen, &dot, "coordinate velocity");
             } else {
                 // Reported here, before its uses elsewhere turn up as
                 // unknown names.
@@ -307,17 +375,23 @@ impl<'a> Ctx<'a> {
             }
         }
         for m in &f.muscles {
-            declare(self, &m.name, "muscle");
+            self.declare(seen, &m.name, "muscle");
             if let Some(c) = &m.contractile {
-                declare(self, &c.input, "input");
+                self.declare(seen, &c.input, "input");
             }
         }
         for u in &f.torque_inputs {
-            declare(self, &u.name, "input");
+            self.declare(seen, &u.name, "input");
         }
         for s in &f.sensors {
-            declare(self, &s.name, "sensor");
+            self.declare(seen, &s.name, "sensor");
         }
+    }
+
+    /// Checks what each subject sets; names set but declared nowhere are
+    /// returned, to become parameters.
+    fn subject_values(&mut self, seen: &HashMap<String, (&'static str, Span)>) -> Vec<Ident> {
+        let f = self.file;
         // Names set in subjects but declared nowhere become parameters.
         let mut implicit: Vec<Ident> = Vec::new();
         for s in &f.subjects {
@@ -349,7 +423,12 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
-        // A subject's `estimate NAME`: a declared parameter it did not measure.
+        implicit
+    }
+
+    /// A subject's `estimate NAME`: a declared parameter it did not measure.
+    fn check_subject_estimates(&mut self, seen: &HashMap<String, (&'static str, Span)>) {
+        let f = self.file;
         for s in &f.subjects {
             for e in &s.estimates {
                 let what = match seen.get(&e.name.name).map(|(k, _)| *k) {
@@ -377,6 +456,12 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
+    }
+
+    /// Subjects and experiments are named once; one subject at most is the
+    /// default.
+    fn check_duplicate_blocks(&mut self) {
+        let f = self.file;
         let mut subject_names: HashMap<&str, Span> = HashMap::new();
         for s in &f.subjects {
             if let Some(sp) = subject_names.insert(&s.name.name, s.name.span) {
@@ -406,7 +491,12 @@ impl<'a> Ctx<'a> {
                 );
             }
         }
-        self.name_kinds = seen;
+    }
+
+    /// The parameters (declared, then set only in subjects) and the
+    /// bindings of parameters and lets.
+    fn declare_params(&mut self, implicit: Vec<Ident>) {
+        let f = self.file;
         for (i, p) in f.params.iter().enumerate() {
             let unit = p
                 .unit
@@ -473,6 +563,14 @@ impl<'a> Ctx<'a> {
                 .experiment
                 .and_then(|i| f.experiments[i].data.as_ref().map(|d| d.0.clone())),
             ranges: self.declared_ranges,
+            sensors: f
+                .sensors
+                .iter()
+                .map(|s| crate::ir::Sensor {
+                    name: s.name.name.clone(),
+                    reads: s.value.as_name(),
+                })
+                .collect(),
         }
     }
 }

@@ -109,14 +109,9 @@ impl Ctx<'_> {
     /// Parses `--set NAME=VALUE` arguments into overrides.
     pub(super) fn apply_sets(&mut self, opts: &super::Options) -> Result<()> {
         for s in &opts.sets {
-            let Some((name, value)) = s.split_once('=') else {
-                return Err(Error::msg(format!(
-                    "--set {s}: expected NAME=VALUE with a unit, e.g. theta=45deg"
-                )));
-            };
-            let name = name.trim();
-            let (v, unit) = crate::syntax::parse_quantity(value)
+            let a = crate::syntax::parse_assignment(s)
                 .map_err(|e| Error::msg(format!("--set {s}: {e}")))?;
+            let (name, v, unit) = (a.name.as_str(), a.value, a.unit);
             match self.kind_of(name) {
                 Some("parameter" | "coordinate" | "coordinate velocity" | "input") => {
                     self.overrides.insert(

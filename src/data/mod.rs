@@ -1,4 +1,4 @@
-//! Measured data in: msk CSV (design.md), the Vicon Nexus trajectory export
+//! Measured data in: msk CSV (docs/design.md), the Vicon Nexus trajectory export
 //! (thesis marker set, Table 5.1, elbow angle Eqns 5.5-5.10), C3D point data
 //! (through the `c3dio` crate) and the two third-party free-swing formats of
 //! tests/data/real; release synchronisation (thesis 5.4) and averaging of

@@ -9,13 +9,13 @@
 //! measured quantity, or `offset`/`delay` added to one), gravity_tilt
 //! (`gravity ... angle`), inertia_scale (a factor on a segment's inertia
 //! value) and activation_dynamics (`activation` on a driven contractile
-//! input). The other names of design.md's library (joint_limit,
+//! input). The other names of docs/design.md's library (joint_limit,
 //! tendon_compliance, nonlinear_passive_stiffness) are not offered: see
 //! `NOT_OFFERED`.
 
 use crate::syntax::ast::{File, GravityDir, InertiaSpec, SegmentKind};
 
-/// Library names of design.md that this library does not add, and why.
+/// Library names of docs/design.md that this library does not add, and why.
 pub const NOT_OFFERED: &[(&str, &str)] = &[
     (
         "joint_limit",

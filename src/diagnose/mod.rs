@@ -17,12 +17,12 @@
 
 pub mod effects;
 
-use crate::diag::{Result, Source};
+use crate::compile::session::Session;
+use crate::diag::Result;
 use crate::fit::{FitOptions, FitResult, Problem, Seeds, TrialSpec, stats};
 use effects::{Candidate, Scales};
 use rayon::prelude::*;
 use serde_json::{Value, json};
-use std::sync::Arc;
 
 #[derive(Clone, Debug)]
 pub struct DiagnoseOptions {
@@ -34,7 +34,7 @@ pub struct DiagnoseOptions {
     /// Share of each trial held out for the prediction check.
     pub holdout: f64,
     /// Shows the stage and the candidates refitted (its position counts them).
-    pub progress: Option<indicatif::ProgressBar>,
+    pub progress: Option<crate::progress::Progress>,
 }
 
 impl Default for DiagnoseOptions {
@@ -303,13 +303,13 @@ fn fit_text(
     prior: Option<&FitResult>,
     extra: &[String],
 ) -> Result<(Problem, FitResult)> {
-    let src = Source::new(name, text);
+    let session = Session::from_text(name, text)?;
     let mut o = opts.clone();
     if let Some(list) = &mut o.estimate {
         list.extend(extra.iter().cloned());
     }
-    o.progress = false;
-    let pb = Problem::new(&src, specs, &o)?;
+    o.progress = None;
+    let pb = Problem::new(&session, specs, &o)?;
     if let Some(pr) = prior {
         // From the earlier estimates, the new parameters at their guess
         // and at a tenth of it (a large dry friction can stop the swing in
@@ -346,12 +346,12 @@ fn holdout_rmse(
     let mut fo = opts.fit.clone();
     fo.window = Some((0.0, f64::INFINITY));
     let (_, fa) = fit_text(name, text, &a, &fo, Some(prior), extra).ok()?;
-    let src = Source::new(name, text);
+    let session = Session::from_text(name, text).ok()?;
     let mut o = fo.clone();
     if let Some(list) = &mut o.estimate {
         list.extend(extra.iter().cloned());
     }
-    let pb = Problem::new(&src, &b, &o).ok()?;
+    let pb = Problem::new(&session, &b, &o).ok()?;
     let x: Vec<f64> = pb
         .vars
         .iter()
@@ -392,9 +392,9 @@ const EQUIVALENT: &[(&str, &str, &str)] = &[(
     "a gravity-direction offset and a sensor offset both shift the equilibrium the angle swings about; they differ only through the start state",
 )];
 
-/// Diagnoses the model in `source` against the trials.
+/// Diagnoses the session's model against the trials.
 pub fn diagnose(
-    source: &Arc<Source>,
+    session: &Session,
     specs: &[TrialSpec],
     opts: &DiagnoseOptions,
 ) -> Result<Diagnosis> {
@@ -405,8 +405,8 @@ pub fn diagnose(
         }
     };
     say("diagnose: fitting the declared model".into());
-    let name = source.name.clone();
-    let pb0 = Problem::new(source, specs, &opts.fit)?;
+    let name = session.source().name.clone();
+    let pb0 = Problem::new(session, specs, &opts.fit)?;
     let base = pb0.fit(&opts.fit)?;
     let floor = noise_floor(&pb0);
     let spans: Vec<(f64, f64)> = pb0
@@ -452,7 +452,7 @@ pub fn diagnose(
     for (e, why) in effects::NOT_OFFERED {
         notes.push(format!("{e}: not tried ({why})"));
     }
-    let mut text = source.text.clone();
+    let mut text = session.source().text.clone();
     let mut current = base.clone();
     let mut chosen: Vec<String> = Vec::new();
     let mut added_params: Vec<String> = Vec::new();
@@ -466,7 +466,15 @@ pub fn diagnose(
         if current.rmse <= 1.05 * floor {
             break;
         }
-        let file = crate::syntax::parse(&Source::new(name.clone(), text.clone()))?;
+        // The model of this stage, parsed for the effects' edits of it.
+        let staged;
+        let stage_session = if text == session.source().text {
+            session
+        } else {
+            staged = Session::from_text(name.clone(), text.clone())?;
+            &staged
+        };
+        let file = stage_session.file();
         let cands: Vec<Candidate> = effects::candidates(&text, &file, &measured, &driven, sc)
             .into_iter()
             .filter(|c| !chosen.iter().any(|e| e == c.effect))
@@ -697,7 +705,7 @@ fn num(v: f64) -> Value {
 }
 
 impl Diagnosis {
-    /// JSON of `msk diagnose --json` (design.md).
+    /// JSON of `msk diagnose --json` (docs/design.md).
     pub fn to_json(&self) -> Value {
         let fitj = self.fit.to_json();
         let f = &self.features;

@@ -278,8 +278,25 @@ impl Program {
         Registers(regs)
     }
 
+    /// The register file must be this program's: `run` indexes it without
+    /// bounds checks, so a smaller one (another program's) would be written
+    /// out of bounds. Checked in every public entry point, in release too.
+    #[inline]
+    fn check_registers(&self, regs: &Registers) {
+        assert!(
+            regs.0.len() == self.n_regs,
+            "tape: a register file of {} registers passed to a program of {} (registers of another program?)",
+            regs.0.len(),
+            self.n_regs
+        );
+    }
+
     /// Loads parameters and computes everything that depends only on them.
+    ///
+    /// # Panics
+    /// When `regs` was not made by this program's `registers()`.
     pub fn set_params(&self, regs: &mut Registers, params: &[f64]) {
+        self.check_registers(regs);
         let regs = &mut regs.0;
         for &(r, i) in &self.params {
             regs[r as usize] = params.get(i as usize).copied().unwrap_or(f64::NAN);
@@ -288,8 +305,12 @@ impl Program {
     }
 
     /// Evaluates the dynamic part; results are read with `root`.
+    ///
+    /// # Panics
+    /// When `regs` was not made by this program's `registers()`.
     #[inline]
     pub fn eval(&self, regs: &mut Registers, t: f64, x: &[f64], u: &[f64], modes: &[bool]) {
+        self.check_registers(regs);
         let regs = &mut regs.0;
         for &(r, i) in &self.states {
             regs[r as usize] = x[i as usize];
@@ -318,23 +339,26 @@ impl Program {
     }
 }
 
+/// Runs `ops` over the register file `r`. Unchecked indexing is the point
+/// of the tape (bounds checks on every operand cost about a third of the
+/// RHS time); it is sound because `ops` and `r` belong to one `Program`:
+/// `build` assigns every register index below `n_regs`, the fields are
+/// private and never deserialised, and the public entry points assert
+/// `r.len() == n_regs` (`check_registers`) before calling this.
 #[inline(always)]
+#[allow(unsafe_code)]
 fn run(ops: &[Op], r: &mut [f64], modes: &[bool]) {
-    // Every register index was assigned by `Program::new` from the same
-    // reachable set, so each is below `r.len()`; checked once here in debug
-    // builds instead of on every access.
     debug_assert!(
         ops.iter()
             .all(|o| (o.dst() as usize) < r.len()
                 && o.srcs().iter().all(|s| (*s as usize) < r.len()))
     );
-    let n = r.len();
     let p = r.as_mut_ptr();
-    // SAFETY: indices are < n (see above) and `p` points to n f64s that
-    // nothing else borrows during this loop.
+    // SAFETY: every index is below `r.len()` (see above), and `p` points to
+    // `r.len()` f64s that nothing else borrows while the loop runs.
     let g = |i: u32| unsafe { *p.add(i as usize) };
+    // SAFETY: as for `g`.
     let set = |i: u32, v: f64| unsafe { *p.add(i as usize) = v };
-    let _ = n;
     for op in ops {
         match *op {
             Op::Add(d, a, b) => set(d, g(a) + g(b)),
@@ -371,6 +395,34 @@ fn run(ops: &[Op], r: &mut [f64], modes: &[bool]) {
 mod tests {
     use super::*;
     use crate::ir::expr::Leaves;
+
+    fn two_programs() -> (Program, Program) {
+        let mut d = Dag::new();
+        let x = d.state(0);
+        let small = Program::new(&d, &[x]);
+        let mut e = x;
+        for _ in 0..64 {
+            let s = d.sin(e);
+            e = d.add(s, x);
+        }
+        (small, Program::new(&d, &[e]))
+    }
+
+    #[test]
+    #[should_panic(expected = "registers of another program")]
+    fn eval_into_another_programs_registers_panics() {
+        let (small, big) = two_programs();
+        let mut regs = small.registers();
+        big.eval(&mut regs, 0.0, &[0.3], &[], &[]);
+    }
+
+    #[test]
+    #[should_panic(expected = "registers of another program")]
+    fn set_params_into_another_programs_registers_panics() {
+        let (small, big) = two_programs();
+        let mut regs = small.registers();
+        big.set_params(&mut regs, &[]);
+    }
 
     #[test]
     fn tape_equals_direct_evaluation() {

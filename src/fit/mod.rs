@@ -13,18 +13,19 @@ pub mod columns;
 pub mod lm;
 pub mod stats;
 
-use crate::compile::{self, Options};
+use crate::compile::Options;
+use crate::compile::session::Session;
 use crate::data::{ColumnUnit, Table};
-use crate::diag::{Error, Result, Source};
+use crate::diag::{Error, Result};
 use crate::eval::Evaluator;
 use crate::ir::expr::Node;
-use crate::ir::{Role, StateKind};
+use crate::ir::{Model, Role, StateKind};
+use crate::progress::Progress;
 use crate::sim::{Inputs, Method, Stepper};
 use crate::units::{Dim, Unit};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde_json::{Value, json};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One measured trial to fit: a data table bound to an experiment, with
@@ -83,7 +84,8 @@ pub struct FitOptions {
     pub objective: Objective,
     pub optimizer: Optimizer,
     pub seeds: Seeds,
-    pub progress: bool,
+    /// Receives the cost and the count of simulations as the fit runs.
+    pub progress: Option<Progress>,
     pub max_iter: usize,
 }
 
@@ -99,7 +101,7 @@ impl Default for FitOptions {
             objective: Objective::LeastSquares,
             optimizer: Optimizer::LevenbergMarquardt,
             seeds: Seeds::Guess,
-            progress: false,
+            progress: None,
             max_iter: 100,
         }
     }
@@ -166,257 +168,268 @@ pub struct Problem {
     pub method: Method,
     pub objective: Objective,
     evals: AtomicUsize,
-    pub progress: Option<indicatif::ProgressBar>,
+    pub progress: Option<Progress>,
 }
 
 fn col_err(table: &Table, col: &str, msg: String) -> Error {
     Error::msg(format!("{}: column `{col}`: {msg}", table.source))
 }
 
+/// The indices of the samples inside the fit window: the experiment's
+/// duration (or the data) unless a window is given.
+fn window_samples(table: &Table, model: &Model, window: Option<(f64, f64)>) -> Result<Vec<usize>> {
+    let t_end_data = *table.times.last().unwrap_or(&0.0);
+    let (w0, w1) = match window {
+        Some(w) => w,
+        None => (0.0, model.duration.unwrap_or(f64::INFINITY)),
+    };
+    let (w0, w1) = (w0.max(0.0), w1.min(t_end_data));
+    let keep: Vec<usize> = (0..table.len())
+        .filter(|&k| table.times[k] >= w0 - 1e-12 && table.times[k] <= w1 + 1e-12)
+        .collect();
+    if keep.len() < 2 {
+        return Err(Error::msg(format!(
+            "{}: fewer than 2 samples between {w0} s and {w1} s (the data span {} to {} s; time 0 is the release)",
+            table.source,
+            table.times.first().copied().unwrap_or(f64::NAN),
+            t_end_data
+        )));
+    }
+    Ok(keep)
+}
+
+/// A column's declared unit must be of the kind of what it is bound to.
+fn check_column_unit(
+    table: &Table,
+    name: &str,
+    unit: Option<&Unit>,
+    dim: Dim,
+    what: &str,
+) -> Result<()> {
+    if let Some(u) = unit
+        && !u.dim.compatible(dim)
+    {
+        return Err(col_err(
+            table,
+            name,
+            format!(
+                "wrong unit: {what} `{name}` is {}, so the column needs a unit of that kind, not `{}`",
+                crate::compile::lower::show_dim(dim),
+                u.text
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn missing_column(table: &Table, name: &str, model: &Model) -> Error {
+    let outs: Vec<&str> = model.outputs.iter().map(|s| s.as_str()).collect();
+    let ins: Vec<&str> = model.inputs.iter().map(|s| s.name.as_str()).collect();
+    col_err(
+        table,
+        name,
+        format!(
+            "missing in the model: `{name}` is neither a quantity nor an input of `{}` (outputs: {}; inputs: {})",
+            model.name,
+            outs.join(", "),
+            if ins.is_empty() {
+                "none".into()
+            } else {
+                ins.join(", ")
+            }
+        ),
+    )
+}
+
+/// Binds each data column to a model input (the signal that drives the
+/// simulation) or a quantity (compared with the simulation).
+fn bind_columns(spec: &TrialSpec, model: &Model, keep: &[usize]) -> Result<(Vec<Column>, Inputs)> {
+    let table = &spec.table;
+    let mut columns = Vec::new();
+    let mut input_cols: Vec<(usize, usize)> = Vec::new();
+    for (ci, name) in table.names.iter().enumerate() {
+        let unit = spec
+            .units
+            .iter()
+            .find(|u| &u.name == name)
+            .and_then(|u| u.unit.as_ref());
+        if let Some(i) = model.input_index(name) {
+            check_column_unit(table, name, unit, model.inputs[i].unit.dim, "the input")?;
+            input_cols.push((i, ci));
+            continue;
+        }
+        let q = model
+            .quantity_for_column(name)
+            .ok_or_else(|| missing_column(table, name, model))?;
+        check_column_unit(table, name, unit, q.dim, "the model quantity")?;
+        columns.push(Column {
+            data: name.clone(),
+            quantity: q.name.clone(),
+            measured: keep.iter().map(|&k| table.columns[ci][k]).collect(),
+            dim: q.dim,
+            weight: 1.0,
+        });
+    }
+    if columns.is_empty() {
+        return Err(Error::msg(format!(
+            "{}: no column to compare with the model (only inputs)",
+            table.source
+        ))
+        .with_help(format!(
+            "name a column after a model output: {}",
+            model.outputs.join(", ")
+        )));
+    }
+    let inputs = if input_cols.is_empty() {
+        Inputs::Model
+    } else {
+        let ni = model.inputs.len();
+        let rows = (0..table.len())
+            .map(|k| {
+                let mut row = vec![0.0; ni];
+                for &(i, ci) in &input_cols {
+                    row[i] = table.columns[ci][k];
+                }
+                row
+            })
+            .collect();
+        Inputs::Table {
+            times: table.times.clone(),
+            rows,
+            hold: false,
+        }
+    };
+    Ok((columns, inputs))
+}
+
+/// One trial: its variant of the model compiled (once, by the session)
+/// and its data bound.
+fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<Trial> {
+    let mut sets = opts.sets.clone();
+    sets.extend(spec.sets.iter().cloned());
+    let c = session.compile(&Options {
+        subject: opts.subject.clone(),
+        experiment: spec.experiment.clone(),
+        sets,
+    })?;
+    let model = c.model.clone();
+    let table = &spec.table;
+    let keep = window_samples(table, &model, opts.window)?;
+    let (columns, inputs) = bind_columns(spec, &model, &keep)?;
+    Ok(Trial {
+        label: spec.label.clone(),
+        experiment: spec.experiment.clone(),
+        base: model.param_values(),
+        ev: Evaluator::new(model),
+        times: keep.iter().map(|&k| table.times[k]).collect(),
+        columns,
+        inputs,
+        notes: table.notes.clone(),
+        quantum: table.quantum,
+    })
+}
+
+/// The estimated quantities: each named parameter shared by the trials,
+/// or one per trial for those in `--per-trial`.
+fn estimated_vars(model0: &Model, trials: &[Trial], opts: &FitOptions) -> Result<Vec<Var>> {
+    let names: Vec<String> = match &opts.estimate {
+        Some(list) => list.clone(),
+        None => model0
+            .params
+            .iter()
+            .filter(|p| matches!(p.role, Role::Estimated { .. }))
+            .map(|p| p.name.clone())
+            .collect(),
+    };
+    for n in &opts.per_trial {
+        if !names.contains(n) {
+            return Err(Error::msg(format!(
+                "--per-trial {n}: `{n}` is not among the estimated parameters ({})",
+                names.join(", ")
+            )));
+        }
+    }
+    let mut vars = Vec::new();
+    for name in &names {
+        let Some(i0) = model0.param_index(name) else {
+            let hint =
+                crate::compile::names::closest(name, model0.params.iter().map(|p| p.name.as_str()))
+                    .map(|h| format!(" (did you mean `{h}`?)"))
+                    .unwrap_or_default();
+            return Err(Error::msg(format!(
+                "--estimate {name}: `{name}` is not a parameter of `{}`{hint}",
+                model0.name
+            )));
+        };
+        let p = &model0.params[i0];
+        let (lower, upper, guess) = match p.role {
+            Role::Estimated {
+                lower,
+                upper,
+                guess,
+            } => (lower, upper, guess),
+            Role::Known => (f64::NEG_INFINITY, f64::INFINITY, p.value),
+        };
+        let mut index = Vec::new();
+        for t in trials {
+            index.push(
+                t.ev.model.param_index(name).ok_or_else(|| {
+                    Error::msg(format!("`{name}` is missing in trial {}", t.label))
+                })?,
+            );
+        }
+        let scale = if (upper - lower).is_finite() {
+            upper - lower
+        } else {
+            p.value.abs().max(guess.abs()).max(1e-3)
+        };
+        let var = |name: String, guess: f64, value: f64, trial: Option<usize>| Var {
+            name,
+            param: p.name.clone(),
+            unit: p.unit.clone(),
+            lower,
+            upper,
+            guess,
+            value,
+            scale,
+            trial,
+            index: index.clone(),
+        };
+        if opts.per_trial.contains(name) {
+            for (k, t) in trials.iter().enumerate() {
+                let g = data_guess(t, index[k]).unwrap_or(guess).clamp(lower, upper);
+                vars.push(var(format!("{name}@{}", t.label), g, g, Some(k)));
+            }
+        } else {
+            // One trial: a start parameter's guess comes from its data.
+            let guess = match trials {
+                [t] => data_guess(t, index[0]).unwrap_or(guess).clamp(lower, upper),
+                _ => guess,
+            };
+            vars.push(var(name.clone(), guess, p.value, None));
+        }
+    }
+    Ok(vars)
+}
+
 impl Problem {
-    /// Compiles the model once per trial and binds the data.
-    pub fn new(source: &Arc<Source>, specs: &[TrialSpec], opts: &FitOptions) -> Result<Problem> {
+    /// Binds the data to the session's model, each trial's variant
+    /// compiled once.
+    pub fn new(session: &Session, specs: &[TrialSpec], opts: &FitOptions) -> Result<Problem> {
         if specs.is_empty() {
             return Err(Error::msg(
                 "fit: no data (give --data FILE or --trials T.toml)",
             ));
         }
-        let file = crate::syntax::parse(source)?;
-        let mut trials = Vec::new();
-        let mut first_model = None;
-        for spec in specs {
-            let mut sets = opts.sets.clone();
-            sets.extend(spec.sets.iter().cloned());
-            let c = compile::compile(
-                source,
-                &Options {
-                    subject: opts.subject.clone(),
-                    experiment: spec.experiment.clone(),
-                    sets,
-                },
-            )?;
-            let model = c.model;
-            let table = &spec.table;
-            // Window: the experiment's duration (or the data) unless given.
-            let t_end_data = *table.times.last().unwrap_or(&0.0);
-            let (w0, w1) = match opts.window {
-                Some(w) => w,
-                None => (0.0, model.duration.unwrap_or(f64::INFINITY)),
-            };
-            let (w0, w1) = (w0.max(0.0), w1.min(t_end_data));
-            let keep: Vec<usize> = (0..table.len())
-                .filter(|&k| table.times[k] >= w0 - 1e-12 && table.times[k] <= w1 + 1e-12)
-                .collect();
-            if keep.len() < 2 {
-                return Err(Error::msg(format!(
-                    "{}: fewer than 2 samples between {w0} s and {w1} s (the data span {} to {} s; time 0 is the release)",
-                    table.source,
-                    table.times.first().copied().unwrap_or(f64::NAN),
-                    t_end_data
-                )));
-            }
-            let mut columns = Vec::new();
-            let mut input_cols: Vec<(usize, usize)> = Vec::new();
-            for (ci, name) in table.names.iter().enumerate() {
-                let unit = spec
-                    .units
-                    .iter()
-                    .find(|u| &u.name == name)
-                    .and_then(|u| u.unit.clone());
-                let check = |dim: Dim, what: &str| -> Result<()> {
-                    if let Some(u) = &unit
-                        && !u.dim.compatible(dim)
-                    {
-                        return Err(col_err(
-                            table,
-                            name,
-                            format!(
-                                "wrong unit: {what} `{name}` is {}, so the column needs a unit of that kind, not `{}`",
-                                crate::compile::lower::show_dim(dim),
-                                u.text
-                            ),
-                        ));
-                    }
-                    Ok(())
-                };
-                if let Some(i) = model.input_index(name) {
-                    check(model.inputs[i].unit.dim, "the input")?;
-                    input_cols.push((i, ci));
-                    continue;
-                }
-                let sensor = file
-                    .sensors
-                    .iter()
-                    .find(|s| s.value.as_name().as_deref() == Some(name.as_str()))
-                    .map(|s| s.name.name.clone());
-                let quantity = match sensor {
-                    Some(s) if model.quantity(&s).is_some() => s,
-                    _ => name.clone(),
-                };
-                let Some(q) = model.quantity(&quantity) else {
-                    let outs: Vec<&str> = model.outputs.iter().map(|s| s.as_str()).collect();
-                    let ins: Vec<&str> = model.inputs.iter().map(|s| s.name.as_str()).collect();
-                    return Err(col_err(
-                        table,
-                        name,
-                        format!(
-                            "missing in the model: `{name}` is neither a quantity nor an input of `{}` (outputs: {}; inputs: {})",
-                            model.name,
-                            outs.join(", "),
-                            if ins.is_empty() {
-                                "none".into()
-                            } else {
-                                ins.join(", ")
-                            }
-                        ),
-                    ));
-                };
-                check(q.dim, "the model quantity")?;
-                columns.push(Column {
-                    data: name.clone(),
-                    quantity,
-                    measured: keep.iter().map(|&k| table.columns[ci][k]).collect(),
-                    dim: q.dim,
-                    weight: 1.0,
-                });
-            }
-            if columns.is_empty() {
-                return Err(Error::msg(format!(
-                    "{}: no column to compare with the model (only inputs)",
-                    table.source
-                ))
-                .with_help(format!(
-                    "name a column after a model output: {}",
-                    model.outputs.join(", ")
-                )));
-            }
-            let inputs = if input_cols.is_empty() {
-                Inputs::Model
-            } else {
-                let ni = model.inputs.len();
-                let rows = (0..table.len())
-                    .map(|k| {
-                        let mut row = vec![0.0; ni];
-                        for &(i, ci) in &input_cols {
-                            row[i] = table.columns[ci][k];
-                        }
-                        row
-                    })
-                    .collect();
-                Inputs::Table {
-                    times: table.times.clone(),
-                    rows,
-                    hold: false,
-                }
-            };
-            let base = model.param_values();
-            if first_model.is_none() {
-                first_model = Some(model.clone());
-            }
-            trials.push(Trial {
-                label: spec.label.clone(),
-                experiment: spec.experiment.clone(),
-                ev: Evaluator::new(model),
-                base,
-                times: keep.iter().map(|&k| table.times[k]).collect(),
-                columns,
-                inputs,
-                notes: table.notes.clone(),
-                quantum: table.quantum,
-            });
-        }
+        let mut trials = specs
+            .iter()
+            .map(|spec| bind_trial(session, spec, opts))
+            .collect::<Result<Vec<Trial>>>()?;
         columns::set_weights(&mut trials);
-        let model0 = first_model.ok_or_else(|| Error::msg("fit: no trials"))?;
-        let names: Vec<String> = match &opts.estimate {
-            Some(list) => list.clone(),
-            None => model0
-                .params
-                .iter()
-                .filter(|p| matches!(p.role, Role::Estimated { .. }))
-                .map(|p| p.name.clone())
-                .collect(),
-        };
-        for n in &opts.per_trial {
-            if !names.contains(n) {
-                return Err(Error::msg(format!(
-                    "--per-trial {n}: `{n}` is not among the estimated parameters ({})",
-                    names.join(", ")
-                )));
-            }
-        }
-        let mut vars = Vec::new();
-        for name in &names {
-            let Some(i0) = model0.param_index(name) else {
-                let hint = crate::compile::names::closest(
-                    name,
-                    model0.params.iter().map(|p| p.name.as_str()),
-                )
-                .map(|h| format!(" (did you mean `{h}`?)"))
-                .unwrap_or_default();
-                return Err(Error::msg(format!(
-                    "--estimate {name}: `{name}` is not a parameter of `{}`{hint}",
-                    model0.name
-                )));
-            };
-            let p = &model0.params[i0];
-            let (lower, upper, guess) = match p.role {
-                Role::Estimated {
-                    lower,
-                    upper,
-                    guess,
-                } => (lower, upper, guess),
-                Role::Known => (f64::NEG_INFINITY, f64::INFINITY, p.value),
-            };
-            let mut index = Vec::new();
-            for t in &trials {
-                index.push(t.ev.model.param_index(name).ok_or_else(|| {
-                    Error::msg(format!("`{name}` is missing in trial {}", t.label))
-                })?);
-            }
-            let scale = if (upper - lower).is_finite() {
-                upper - lower
-            } else {
-                p.value.abs().max(guess.abs()).max(1e-3)
-            };
-            if opts.per_trial.contains(name) {
-                for (k, t) in trials.iter().enumerate() {
-                    let g = data_guess(t, index[k]).unwrap_or(guess).clamp(lower, upper);
-                    vars.push(Var {
-                        name: format!("{name}@{}", t.label),
-                        param: name.clone(),
-                        unit: p.unit.clone(),
-                        lower,
-                        upper,
-                        guess: g,
-                        value: g,
-                        scale,
-                        trial: Some(k),
-                        index: index.clone(),
-                    });
-                }
-            } else {
-                // One trial: a start parameter's guess comes from its data.
-                let guess = match trials.as_slice() {
-                    [t] => data_guess(t, index[0]).unwrap_or(guess).clamp(lower, upper),
-                    _ => guess,
-                };
-                vars.push(Var {
-                    name: name.clone(),
-                    param: name.clone(),
-                    unit: p.unit.clone(),
-                    lower,
-                    upper,
-                    guess,
-                    value: p.value,
-                    scale,
-                    trial: None,
-                    index,
-                });
-            }
-        }
-        let progress = opts.progress.then(progress_spinner);
+        let vars = estimated_vars(&trials[0].ev.model, &trials, opts)?;
+        let progress = opts.progress.clone();
         Ok(Problem {
-            model_name: model0.name.clone(),
+            model_name: trials[0].ev.model.name.clone(),
             trials,
             vars,
             method: Method::Dopri5 {
@@ -917,16 +930,6 @@ impl Problem {
     }
 }
 
-/// A spinner on stderr; the caller decides whether stderr is a terminal.
-pub fn progress_spinner() -> indicatif::ProgressBar {
-    let pb = indicatif::ProgressBar::new_spinner();
-    pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {msg}") {
-        pb.set_style(style);
-    }
-    pb
-}
-
 /// A start guess for a per-trial start parameter from the data: the first
 /// sample of the coordinate it starts, or the initial slope for a velocity.
 fn data_guess(t: &Trial, param: usize) -> Option<f64> {
@@ -1054,7 +1057,7 @@ impl FitResult {
         self.params.iter().find(|p| p.name == name)
     }
 
-    /// JSON of `msk fit --json` (design.md: parameters with value and
+    /// JSON of `msk fit --json` (docs/design.md: parameters with value and
     /// ci95, rmse, mae; SI, radians for angles).
     pub fn to_json(&self) -> Value {
         let mut params = serde_json::Map::new();

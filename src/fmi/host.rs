@@ -2,6 +2,11 @@
 //! archive, reads modelDescription.xml, loads the library with libloading,
 //! resolves all 34 functions and runs instances. Used by `msk run` and the
 //! tests.
+//!
+//! The one module of the `msk` library that calls foreign code: every FMI
+//! function is `unsafe extern "C"`, so `unsafe_code` is allowed here, and
+//! each block says why its call is sound.
+#![allow(unsafe_code)]
 
 use crate::diag::{Error, Result};
 use quick_xml::events::Event;
@@ -356,6 +361,7 @@ unsafe extern "C" fn log_message(
         if p.is_null() {
             String::new()
         } else {
+            // SAFETY: a non-null string from the FMU is NUL-terminated (FMI 2.0 2.1.5).
             unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
         }
     };
@@ -536,6 +542,7 @@ impl Instance {
             .unwrap_or_default()
     }
     pub fn setup_experiment(&self, tol: Option<f64>, t0: f64, stop: Option<f64>) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded.
         unsafe {
             (self.api.setup_experiment)(
                 self.c,
@@ -548,42 +555,57 @@ impl Instance {
         }
     }
     pub fn enter_initialization_mode(&self) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded.
         unsafe { (self.api.enter_initialization_mode)(self.c) }
     }
     pub fn exit_initialization_mode(&self) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded.
         unsafe { (self.api.exit_initialization_mode)(self.c) }
     }
     pub fn terminate(&self) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded.
         unsafe { (self.api.terminate)(self.c) }
     }
     pub fn reset(&self) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded.
         unsafe { (self.api.reset)(self.c) }
     }
     pub fn do_step(&self, t: f64, h: f64) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded.
         unsafe { (self.api.do_step)(self.c, t, h, 1) }
     }
     pub fn get_real(&self, vr: &[u32]) -> std::result::Result<Vec<f64>, Status> {
         let mut v = vec![0.0; vr.len()];
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; each
+        // pointer and length describe one live buffer for the call.
         let s = unsafe { (self.api.get_real)(self.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) };
         if s == OK { Ok(v) } else { Err(s) }
     }
     pub fn set_real(&self, vr: &[u32], v: &[f64]) -> Status {
         assert_eq!(vr.len(), v.len());
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; each
+        // pointer and length describe one live buffer for the call.
         unsafe { (self.api.set_real)(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
     }
     /// # Safety
     /// `state` must be null or an FMU state of this instance (the FMU may not check).
     pub unsafe fn get_state(&self, state: &mut *mut c_void) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; the
+        // caller vouches for `state` (see # Safety).
         unsafe { (self.api.get_fmu_state)(self.c, state) }
     }
     /// # Safety
     /// `state` must be null or an FMU state of this instance (the FMU may not check).
     pub unsafe fn set_state(&self, state: *mut c_void) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; the
+        // caller vouches for `state` (see # Safety).
         unsafe { (self.api.set_fmu_state)(self.c, state) }
     }
     /// # Safety
     /// `state` must be null or an FMU state of this instance (the FMU may not check).
     pub unsafe fn free_state(&self, state: &mut *mut c_void) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; the
+        // caller vouches for `state` (see # Safety).
         unsafe { (self.api.free_fmu_state)(self.c, state) }
     }
     /// # Safety
@@ -593,17 +615,23 @@ impl Instance {
         state: *mut c_void,
     ) -> std::result::Result<Vec<u8>, Status> {
         let mut n = 0usize;
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; the
+        // caller vouches for `state` (see # Safety).
         let s = unsafe { (self.api.serialized_fmu_state_size)(self.c, state, &mut n) };
         if s != OK {
             return Err(s);
         }
         let mut buf = vec![0u8; n];
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; each
+        // pointer and length describe one live buffer for the call.
         let s = unsafe {
             (self.api.serialize_fmu_state)(self.c, state, buf.as_mut_ptr() as *mut c_char, n)
         };
         if s == OK { Ok(buf) } else { Err(s) }
     }
     pub fn deserialize_state(&self, bytes: &[u8], state: &mut *mut c_void) -> Status {
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; each
+        // pointer and length describe one live buffer for the call.
         unsafe {
             (self.api.deserialize_fmu_state)(
                 self.c,
@@ -620,6 +648,8 @@ impl Instance {
         dv: &[f64],
     ) -> std::result::Result<Vec<f64>, Status> {
         let mut out = vec![0.0; unknown.len()];
+        // SAFETY: `self.c` is live (freed only in Drop) and `_lib` keeps its code loaded; each
+        // pointer and length describe one live buffer for the call.
         let s = unsafe {
             (self.api.get_directional_derivative)(
                 self.c,

@@ -21,8 +21,9 @@ mod report;
 pub mod tf;
 pub mod verdict;
 
-use crate::compile::{self, Compiled};
-use crate::diag::{Error, Result, Source};
+use crate::compile::Compiled;
+use crate::compile::session::Session;
+use crate::diag::{Error, Result};
 use crate::ir::{Role, StateKind};
 use crate::units::Dim;
 use linearise::{LinOptions, Linear, OpKind, Operating, Symbols};
@@ -146,20 +147,11 @@ fn err(e: String) -> Error {
 
 /// Analyses a `.msk` file.
 pub fn analyse_path(path: &Path, opts: &Options) -> Result<Report> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", path.display())))?;
-    analyse_source(&Source::new(path.display().to_string(), text), opts)
+    analyse(&Session::from_path(path)?, opts)
 }
 
-fn compile_one(source: &Arc<Source>, opts: &Options, exp: Option<&str>) -> Result<Compiled> {
-    compile::compile(
-        source,
-        &compile::Options {
-            subject: opts.subject.clone(),
-            experiment: exp.map(str::to_string),
-            sets: opts.sets.clone(),
-        },
-    )
+fn compile_one(session: &Session, opts: &Options, exp: Option<&str>) -> Result<Arc<Compiled>> {
+    session.variant(opts.subject.as_deref(), exp, &opts.sets)
 }
 
 /// An observed rest value must name a coordinate, carry its dimension (a
@@ -214,9 +206,10 @@ fn rest_value_is_valid(
     Ok(())
 }
 
-/// Analyses model source text.
-pub fn analyse_source(source: &Arc<Source>, opts: &Options) -> Result<Report> {
-    let first = compile_one(source, opts, opts.experiments.first().map(String::as_str))?;
+/// Analyses the session's model (each experiment's variant compiled once).
+pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
+    let source = session.source();
+    let first = compile_one(session, opts, opts.experiments.first().map(String::as_str))?;
     let experiments: Vec<Option<String>> = if !opts.experiments.is_empty() {
         opts.experiments.iter().cloned().map(Some).collect()
     } else if first.experiments.is_empty() {
@@ -246,7 +239,7 @@ pub fn analyse_source(source: &Arc<Source>, opts: &Options) -> Result<Report> {
         if e.as_deref() == opts.experiments.first().map(String::as_str) && compiled.is_empty() {
             compiled.push(first.clone());
         } else {
-            compiled.push(compile_one(source, opts, e.as_deref())?);
+            compiled.push(compile_one(session, opts, e.as_deref())?);
         }
     }
     // The symbols: estimated parameters (and those asked to be), by name.
@@ -304,14 +297,13 @@ pub fn analyse_source(source: &Arc<Source>, opts: &Options) -> Result<Report> {
     };
     let mut rest: Vec<(String, f64)> = Vec::new();
     for r in &opts.rest {
-        let (name, value) = r.split_once('=').ok_or_else(|| {
+        let (name, value) = crate::syntax::split_assignment(r).ok_or_else(|| {
             Error::msg(format!(
                 "ident: --rest {r}: expected NAME=VALUE with a unit (theta=126deg)"
             ))
         })?;
         let (v, unit) = crate::syntax::parse_quantity(value)
             .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-        let name = name.trim();
         rest_value_is_valid(m0, name, v, unit.as_ref())
             .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
         rest.push((name.to_string(), v));

@@ -1270,4 +1270,174 @@ mod tests {
         let r = d.substitute(&[m], &map);
         assert_eq!(d.as_const(r[0]), Some(0.0));
     }
+
+    // The simplifier's rules, one each: the canonical form makes equal
+    // expressions the same node, whatever the order they were built in.
+
+    fn xy(d: &mut Dag) -> (NodeId, NodeId) {
+        (d.state(0), d.state(1))
+    }
+
+    #[test]
+    fn rule_sum_cancels_a_term_added_and_subtracted() {
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let s = d.add(x, y);
+        assert_eq!(d.sub(s, y), x);
+    }
+
+    #[test]
+    fn rule_products_commute() {
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let a = d.mul(x, y);
+        let b = d.mul(y, x);
+        assert_eq!(a, b);
+        let z = d.constant(0.0);
+        assert_eq!(d.sub(a, b), z);
+    }
+
+    #[test]
+    fn rule_common_coefficients_cancel_in_a_quotient() {
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let two = d.constant(2.0);
+        let n = d.mul(two, x);
+        let m = d.mul(two, y);
+        let q = d.div(n, m);
+        assert_eq!(q, d.div(x, y));
+        let one = d.constant(1.0);
+        assert_eq!(d.div(x, x), one);
+    }
+
+    #[test]
+    fn rule_like_terms_combine() {
+        let mut d = Dag::new();
+        let (x, _) = xy(&mut d);
+        let two = d.constant(2.0);
+        let a = d.add(x, x);
+        assert_eq!(a, d.mul(two, x));
+        let three = d.constant(3.0);
+        let t = d.mul(three, x);
+        let back = d.sub(t, a);
+        assert_eq!(back, x);
+    }
+
+    #[test]
+    fn rule_constants_fold_and_neutral_elements_vanish() {
+        let mut d = Dag::new();
+        let (x, _) = xy(&mut d);
+        let (two, three) = (d.constant(2.0), d.constant(3.0));
+        let six = d.constant(6.0);
+        assert_eq!(d.mul(two, three), six);
+        let zero = d.constant(0.0);
+        assert_eq!(d.mul(zero, x), zero);
+        let one = d.constant(1.0);
+        assert_eq!(d.powi(x, 0), one);
+        assert_eq!(d.powi(x, 1), x);
+        let m = d.neg(x);
+        assert_eq!(d.neg(m), x);
+        // -0.0 is the one zero.
+        assert_eq!(d.constant(-0.0), zero);
+    }
+
+    #[test]
+    fn rule_powers_of_one_base_merge() {
+        let mut d = Dag::new();
+        let (x, _) = xy(&mut d);
+        let x2 = d.powi(x, 2);
+        let x3 = d.mul(x2, x);
+        assert_eq!(x3, d.powi(x, 3));
+        assert_eq!(d.div(x3, x), x2);
+    }
+
+    #[test]
+    fn rule_a_constant_distributes_over_a_sum() {
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let two = d.constant(2.0);
+        let s = d.add(x, y);
+        let a = d.mul(two, s);
+        let tx = d.mul(two, x);
+        let ty = d.mul(two, y);
+        assert_eq!(a, d.add(tx, ty));
+    }
+
+    #[test]
+    fn rule_sin_squared_plus_cos_squared_is_one() {
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let s = d.sin(x);
+        let c = d.cos(x);
+        let s2 = d.powi(s, 2);
+        let c2 = d.powi(c, 2);
+        // With a common factor y and coefficient 3: 3 y sin^2 + 3 y cos^2 = 3 y.
+        let three = d.constant(3.0);
+        let k = d.mul(three, y);
+        let a = d.mul(k, s2);
+        let b = d.mul(k, c2);
+        assert_eq!(d.add(a, b), k);
+    }
+
+    #[test]
+    fn rule_products_of_sines_and_cosines_fold_into_the_angle_difference() {
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let (sx, cx, sy, cy) = (d.sin(x), d.cos(x), d.sin(y), d.cos(y));
+        let a = d.mul(sx, cy);
+        let b = d.mul(cx, sy);
+        let diff = d.sub(x, y);
+        let want = d.sin(diff);
+        assert_eq!(d.sub(a, b), want);
+        let c = d.mul(cx, cy);
+        let e = d.mul(sx, sy);
+        let want = d.cos(diff);
+        assert_eq!(d.add(c, e), want);
+    }
+
+    #[test]
+    fn rule_the_law_of_cosines_comes_out_of_a_squared_distance() {
+        // |p - q|^2 with p = a (cos x, sin x) and q = (b, 0): a^2 + b^2 - 2 a b cos x.
+        let mut d = Dag::new();
+        let (x, _) = xy(&mut d);
+        let (a, b) = (d.param(0), d.param(1));
+        let (sx, cx) = (d.sin(x), d.cos(x));
+        let px = d.mul(a, cx);
+        let py = d.mul(a, sx);
+        let dx = d.sub(px, b);
+        let dx2 = d.powi(dx, 2);
+        let py2 = d.powi(py, 2);
+        let r2 = d.add(dx2, py2);
+        let a2 = d.powi(a, 2);
+        let b2 = d.powi(b, 2);
+        let two = d.constant(2.0);
+        let ab = d.mul(a, b);
+        let t = d.mul(two, ab);
+        let t = d.mul(t, cx);
+        let s = d.add(a2, b2);
+        assert_eq!(r2, d.sub(s, t));
+    }
+
+    #[test]
+    fn rules_keep_the_value() {
+        // Every rule above is an identity: spot-check the values of an
+        // expression that uses them all against a direct evaluation.
+        let mut d = Dag::new();
+        let (x, y) = xy(&mut d);
+        let p = d.param(0);
+        let (sx, cy) = (d.sin(x), d.cos(y));
+        let s = d.add(x, p);
+        let s2 = d.powi(s, 2);
+        let t = d.mul(sx, cy);
+        let u = d.div(s2, t);
+        let v = d.sub(u, x);
+        for (x0, y0, p0) in [(0.3f64, 1.2f64, 0.7f64), (2.0, -0.4, 1.5)] {
+            let want = (x0 + p0).powi(2) / (f64::sin(x0) * f64::cos(y0)) - x0;
+            let got = d.eval(v, &leaves(&[x0, y0], &[p0]));
+            assert!(
+                (got - want).abs() < 1e-12 * (1.0 + want.abs()),
+                "{got} vs {want}"
+            );
+        }
+    }
 }

@@ -121,6 +121,17 @@ pub struct Quantity {
     pub description: String,
 }
 
+/// A `sensor` of the model: a quantity of its own name (offset, delayed)
+/// that stands for a measured column.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sensor {
+    pub name: String,
+    /// The quantity it measures when that is a plain name (`theta` in
+    /// `sensor theta_m = theta offset 2 deg`): a data column of that name
+    /// is compared with the sensor rather than with the quantity itself.
+    pub reads: Option<String>,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Model {
     pub name: String,
@@ -143,6 +154,11 @@ pub struct Model {
     /// Declared range of each coordinate (SI), if any; the geometry was
     /// checked over it (over a full turn for an undeclared hinge range).
     pub ranges: Vec<Option<(f64, f64)>>,
+    /// The sensors, in declaration order (each is also a quantity).
+    /// Omitted from the JSON when there are none, so a model without
+    /// sensors serialises (and hashes into its FMU GUID) as before.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sensors: Vec<Sensor>,
 }
 
 impl Model {
@@ -157,6 +173,15 @@ impl Model {
     }
     pub fn quantity(&self, name: &str) -> Option<&Quantity> {
         self.quantities.iter().find(|q| q.name == name)
+    }
+    /// The model quantity a data column named `column` is compared with:
+    /// the first sensor reading it, else the quantity of that name.
+    pub fn quantity_for_column(&self, column: &str) -> Option<&Quantity> {
+        self.sensors
+            .iter()
+            .find(|s| s.reads.as_deref() == Some(column))
+            .and_then(|s| self.quantity(&s.name))
+            .or_else(|| self.quantity(column))
     }
     pub fn param_values(&self) -> Vec<f64> {
         self.params.iter().map(|p| p.value).collect()

@@ -206,7 +206,7 @@ pub fn fmt_sig(v: f64) -> String {
     }
 }
 
-/// The whole compiled model as readable text.
+/// The whole compiled model as readable text (`msk ode`).
 pub fn model_text(m: &Model) -> String {
     let d = &m.dynamics;
     let mut roots: Vec<NodeId> = d
@@ -220,6 +220,16 @@ pub fn model_text(m: &Model) -> String {
     roots.extend(m.frictions.iter().map(|f| f.torque));
     let namer = Namer::new(m, &roots);
     let mut o = String::new();
+    write_header(&mut o, m);
+    write_params(&mut o, m);
+    write_states_and_inputs(&mut o, m, &Namer::new(m, &[]));
+    write_switches(&mut o, m, &namer);
+    write_equations(&mut o, m, &namer);
+    write_outputs(&mut o, m);
+    o
+}
+
+fn write_header(o: &mut String, m: &Model) {
     let _ = writeln!(
         o,
         "model {}{}",
@@ -236,6 +246,9 @@ pub fn model_text(m: &Model) -> String {
     if let Some(e) = &m.experiment {
         let _ = writeln!(o, "experiment {e}");
     }
+}
+
+fn write_params(o: &mut String, m: &Model) {
     let _ = writeln!(o, "\nparameters ({}):", m.params.len());
     for p in &m.params {
         let shown = from_si(p.value, &p.unit);
@@ -259,8 +272,11 @@ pub fn model_text(m: &Model) -> String {
         };
         let _ = writeln!(o, "  {:<10} = {}{unit}   ({role})", p.name, fmt_num(shown));
     }
+}
+
+/// Each state with its kind and start, each input with its default signal.
+fn write_states_and_inputs(o: &mut String, m: &Model, start_namer: &Namer) {
     let _ = writeln!(o, "\nstates ({}):", m.states.len());
-    let start_namer = Namer::new(m, &[]);
     for (i, s) in m.states.iter().enumerate() {
         let kind = match &s.kind {
             StateKind::Position(_) => "coordinate".to_string(),
@@ -288,6 +304,10 @@ pub fn model_text(m: &Model) -> String {
             );
         }
     }
+}
+
+/// The switches and the Coulomb frictions.
+fn write_switches(o: &mut String, m: &Model, namer: &Namer) {
     if !m.switches.is_empty() {
         let _ = writeln!(
             o,
@@ -321,6 +341,11 @@ pub fn model_text(m: &Model) -> String {
             let _ = writeln!(o, "  {}: |torque| <= {}", f.joint, namer.expr(f.torque));
         }
     }
+}
+
+/// The intermediates, then x' = f: M(q) q'' = f and the other states.
+fn write_equations(o: &mut String, m: &Model, namer: &Namer) {
+    let d = &m.dynamics;
     let defs = namer.definitions();
     if !defs.is_empty() {
         let _ = writeln!(o, "\nintermediates:");
@@ -363,6 +388,10 @@ pub fn model_text(m: &Model) -> String {
             namer.expr(*e)
         );
     }
+}
+
+/// The outputs, with their own intermediates.
+fn write_outputs(o: &mut String, m: &Model) {
     let _ = writeln!(o, "\noutputs:");
     let out_roots: Vec<NodeId> = m
         .outputs
@@ -388,5 +417,4 @@ pub fn model_text(m: &Model) -> String {
             );
         }
     }
-    o
 }

@@ -62,15 +62,9 @@ pub fn parse_csv(text: &str) -> Result<Vec<Measurement>> {
     let mut cols: [Option<Col>; 4] = Default::default();
     let mut note_col = None;
     for (i, h) in headers.iter().enumerate() {
-        let (name, unit) = match h.find('[') {
-            Some(k) => {
-                let close = h.rfind(']').ok_or_else(|| {
-                    Error::msg(format!("CSV header `{h}`: unit without a closing `]`"))
-                })?;
-                (h[..k].trim(), Some(h[k + 1..close].trim()))
-            }
-            None => (h.trim(), None),
-        };
+        let (name, unit) = crate::data::parse_header(h)
+            .map_err(|e| Error::msg(format!("CSV header `{h}`: {e}")))?;
+        let name = name.as_str();
         if name == "note" {
             if unit.is_some() {
                 return Err(Error::msg(format!(
@@ -85,8 +79,6 @@ pub fn parse_csv(text: &str) -> Result<Vec<Measurement>> {
         };
         let scale = match unit {
             Some(u) => {
-                let u = crate::syntax::parse_unit(u)
-                    .map_err(|e| Error::msg(format!("CSV header `{h}`: {e}")))?;
                 if !u.dim.compatible(DIMS[k]) {
                     return Err(Error::msg(format!(
                         "CSV header `{h}`: `{name}` needs a unit of {}",

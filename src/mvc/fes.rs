@@ -660,43 +660,6 @@ impl FesReport {
         }
         s
     }
-
-    /// The time courses as one panel.
-    pub fn panel(&self) -> crate::report::plot::Panel {
-        use crate::report::plot::{Panel, Series};
-        let mut refs = Vec::new();
-        if let Some(sd) = self.measured_steady_deg {
-            refs.push((sd[0], "measured under FES".to_string()));
-        }
-        if let Some(st) = self.measured_start_deg {
-            refs.push((st[0], "measured start".to_string()));
-        }
-        Panel {
-            title: format!(
-                "FES elbow flexion{}",
-                self.subject
-                    .as_ref()
-                    .map(|s| format!(", {s}"))
-                    .unwrap_or_default()
-            ),
-            x_label: "time (s)".into(),
-            y_label: "theta (deg)".into(),
-            series: self
-                .predictions
-                .iter()
-                .map(|p| Series {
-                    label: p.label.clone(),
-                    points: self
-                        .time_s
-                        .iter()
-                        .copied()
-                        .zip(p.theta_deg.iter().copied())
-                        .collect(),
-                })
-                .collect(),
-            refs,
-        }
-    }
 }
 
 /// Reads a trajectory CSV: `time [s]` and a column named `coordinate`
@@ -712,10 +675,8 @@ pub fn parse_trajectory(text: &str, coordinate: &str) -> Result<Vec<(f64, f64)>>
         .clone();
     let mut cols: [Option<(usize, f64)>; 2] = [None, None];
     for (i, h) in headers.iter().enumerate() {
-        let (name, unit) = match (h.find('['), h.rfind(']')) {
-            (Some(a), Some(b)) if b > a => (h[..a].trim(), Some(h[a + 1..b].trim())),
-            _ => (h.trim(), None),
-        };
+        let (name, unit) = crate::data::parse_header(h)
+            .map_err(|e| Error::msg(format!("CSV header `{h}`: {e}")))?;
         let k = if name == "time" {
             0
         } else if name == coordinate {
@@ -723,15 +684,7 @@ pub fn parse_trajectory(text: &str, coordinate: &str) -> Result<Vec<(f64, f64)>>
         } else {
             continue;
         };
-        let scale = match unit {
-            Some(u) => {
-                crate::syntax::parse_unit(u)
-                    .map_err(|e| Error::msg(format!("CSV header `{h}`: {e}")))?
-                    .scale
-            }
-            None => 1.0,
-        };
-        cols[k] = Some((i, scale));
+        cols[k] = Some((i, unit.map_or(1.0, |u| u.scale)));
     }
     let (Some((it, st)), Some((ia, sa))) = (cols[0], cols[1]) else {
         return Err(Error::msg(format!(

@@ -1,6 +1,6 @@
 //! Isometric maximum voluntary contraction (MVC): from force-plate readings
 //! on the rig at several joint angles to the contractile element's force
-//! against its length (physics.md section 4; thesis Eqns 6.6-6.12).
+//! against its length (docs/physics.md section 4; thesis Eqns 6.6-6.12).
 //!
 //! The geometry is the model's own: the moment arm and bulk length of the
 //! muscle are the compiled IR's `MUSCLE.moment_arm` and
@@ -1048,102 +1048,18 @@ impl Analysis {
         }
         s
     }
-
-    /// Force against length, raw and normalised (thesis Figs 6.16-6.17),
-    /// with the fitted curve when there is one.
-    pub fn panels(&self, label: &str) -> Vec<crate::report::plot::Panel> {
-        use crate::report::plot::{Panel, Series};
-        let mut idx: Vec<usize> = (0..self.rows.len()).collect();
-        idx.sort_by(|&a, &b| self.rows[a].length_m.total_cmp(&self.rows[b].length_m));
-        let pts = |f: &dyn Fn(&Row) -> f64, flagged: bool| -> Vec<(f64, f64)> {
-            idx.iter()
-                .map(|&i| &self.rows[i])
-                .filter(|r| r.flags.is_empty() != flagged)
-                .map(|r| (r.length_m, f(r)))
-                .collect()
-        };
-        let mut raw = vec![Series {
-            label: format!("{label} F_ce"),
-            points: pts(&|r| r.force_n, false),
-        }];
-        let mut norm = vec![Series {
-            label: format!("{label} F_ce / max"),
-            points: pts(&|r| r.normalised, false),
-        }];
-        let flagged = pts(&|r| r.force_n, true);
-        if !flagged.is_empty() {
-            // Each flagged point as its own short vertical tick, so that no
-            // line joins it to the others.
-            for (k, &(x, y)) in flagged.iter().enumerate() {
-                let lbl = if k == 0 {
-                    format!("{label} flagged")
-                } else {
-                    String::new()
-                };
-                raw.push(Series {
-                    label: lbl.clone(),
-                    points: vec![(x, y * 0.97), (x, y * 1.03)],
-                });
-                let yn = y / self.max_force_n;
-                norm.push(Series {
-                    label: lbl,
-                    points: vec![(x, yn * 0.97), (x, yn * 1.03)],
-                });
-            }
-        }
-        if let Some(f) = &self.fit {
-            let (lo, hi) = idx
-                .iter()
-                .map(|&i| self.rows[i].length_m)
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                    (a.min(x), b.max(x))
-                });
-            let curve: Vec<(f64, f64)> = (0..=100)
-                .map(|k| {
-                    let x = lo + (hi - lo) * k as f64 / 100.0;
-                    (x, f.force(x))
-                })
-                .collect();
-            norm.push(Series {
-                label: format!("fitted {}", f.curve.name()),
-                points: curve
-                    .iter()
-                    .map(|&(x, y)| (x, y / self.max_force_n))
-                    .collect(),
-            });
-            raw.push(Series {
-                label: format!("fitted {}", f.curve.name()),
-                points: curve,
-            });
-        }
-        vec![
-            Panel {
-                title: format!(
-                    "{} CE force against muscle length ({})",
-                    self.muscle,
-                    self.direction.name()
-                ),
-                x_label: format!("{} bulk length (m)", self.muscle),
-                y_label: "F_ce (N)".into(),
-                series: raw,
-                refs: Vec::new(),
-            },
-            Panel {
-                title: format!("{} normalised CE force against muscle length", self.muscle),
-                x_label: format!("{} bulk length (m)", self.muscle),
-                y_label: "F_ce / max".into(),
-                series: norm,
-                refs: vec![(1.0, "max".into())],
-            },
-        ]
-    }
 }
 
 /// The model text with `muscle`'s contractile element declaring the fitted
 /// curve (the rest of the file unchanged).
-pub fn write_fitted(c: &Compiled, muscle: &str, fit: &CurveFit, what: &str) -> Result<String> {
-    let file = crate::syntax::parse(&c.source)?;
-    let m = file
+pub fn write_fitted(
+    session: &crate::compile::session::Session,
+    muscle: &str,
+    fit: &CurveFit,
+    what: &str,
+) -> Result<String> {
+    let m = session
+        .file()
         .muscles
         .iter()
         .find(|m| m.name.name == muscle)
@@ -1153,7 +1069,7 @@ pub fn write_fitted(c: &Compiled, muscle: &str, fit: &CurveFit, what: &str) -> R
             "muscle `{muscle}` has no contractile element to declare the curve on"
         ))
     })?;
-    let text = &c.source.text;
+    let text = &session.source().text;
     let piece = |e: &crate::syntax::ast::Expr| text[e.span.start..e.span.end].to_string();
     let mut decl = format!("contractile input {}", ce.input.name);
     let comment = match &ce.max {

@@ -1,5 +1,5 @@
 //! CSV output of a simulation: `time` first (s), then one column per output
-//! by name, in SI units (the contract of design.md: no unit means SI).
+//! by name, in SI units (the contract of docs/design.md: no unit means SI).
 
 use crate::diag::{Error, Result};
 use std::io::Write;

@@ -11,6 +11,8 @@
 
 pub mod csv;
 pub mod dense;
+pub mod grid_run;
+pub use grid_run::{GridRun, run_on_grid};
 
 use crate::diag::{Error, Result};
 use crate::eval::{Evaluator, FrictionMode, Modes, Workspace};

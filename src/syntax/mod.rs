@@ -65,6 +65,34 @@ pub fn parse_quantity(text: &str) -> std::result::Result<(f64, Option<Unit>), St
     Ok((if negative { -v } else { v }, u))
 }
 
+/// A `NAME=VALUE` argument (`--set theta=45deg`, `--rest theta=126deg`):
+/// the name, the value in SI and the unit if one was written.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Assignment {
+    pub name: String,
+    pub value: f64,
+    pub unit: Option<Unit>,
+}
+
+/// Splits `NAME=VALUE` at its first `=` (both sides trimmed); the one
+/// splitter of the command line's `NAME=...` arguments.
+pub fn split_assignment(text: &str) -> Option<(&str, &str)> {
+    let (name, value) = text.split_once('=')?;
+    Some((name.trim(), value.trim()))
+}
+
+/// Parses `NAME=VALUE` with an optional unit on the value.
+pub fn parse_assignment(text: &str) -> std::result::Result<Assignment, String> {
+    let (name, value) = split_assignment(text)
+        .ok_or_else(|| "expected NAME=VALUE with a unit, e.g. theta=45deg".to_string())?;
+    let (value, unit) = parse_quantity(value)?;
+    Ok(Assignment {
+        name: name.to_string(),
+        value,
+        unit,
+    })
+}
+
 /// Parses a unit on its own, as written in a CSV header (`deg`, `N m`).
 pub fn parse_unit(text: &str) -> std::result::Result<Unit, String> {
     let mut pairs = MskParser::parse(Rule::unit_only, text.trim()).map_err(|_| {

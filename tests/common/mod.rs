@@ -124,3 +124,64 @@ pub fn rk4<F: Fn(&[f64], &mut [f64])>(f: F, x0: &[f64], h: f64, steps: usize) ->
     }
     out
 }
+
+/// The tests' one pseudo-random generator: xorshift64, uniform deviates
+/// and Gaussian ones by Box-Muller. Hand-written so that a test's samples
+/// stay the same whatever a crate's next version does.
+pub struct Noise(u64);
+
+impl Noise {
+    /// A generator whose state is spread from `seed`.
+    pub fn new(seed: u64) -> Noise {
+        Noise(seed.wrapping_mul(0x9E3779B97F4A7C15) | 1)
+    }
+    /// A generator whose state is `seed` itself (non-zero).
+    pub fn from_state(seed: u64) -> Noise {
+        Noise(seed)
+    }
+    /// Uniform in (0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    /// Uniform in (lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    /// Standard normal.
+    pub fn gauss(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+}
+
+/// A progress receiver that keeps what it was told, as a display would.
+#[derive(Clone, Default)]
+pub struct Recorded(std::sync::Arc<std::sync::Mutex<(u64, String, bool)>>);
+
+impl Recorded {
+    pub fn progress(&self) -> msk::progress::Progress {
+        use msk::progress::Update;
+        let state = self.0.clone();
+        msk::progress::Progress::new(move |u| {
+            let mut s = state.lock().unwrap();
+            match u {
+                Update::Message(m) => s.1 = m.to_string(),
+                Update::Position(n) => s.0 = n,
+                Update::Inc(n) => s.0 += n,
+                Update::Finished => s.2 = true,
+            }
+        })
+    }
+    pub fn position(&self) -> u64 {
+        self.0.lock().unwrap().0
+    }
+    pub fn message(&self) -> String {
+        self.0.lock().unwrap().1.clone()
+    }
+    pub fn is_finished(&self) -> bool {
+        self.0.lock().unwrap().2
+    }
+}

@@ -2,7 +2,7 @@
 tests/ident.rs to compare msk ident against.
 
 Nothing here reads msk's compiled model: each system is derived from the
-element laws of physics.md (sections 3 and 5) and thesis section 4.2.4,
+element laws of docs/physics.md (sections 3 and 5) and thesis section 4.2.4,
 linearised, turned into transfer functions with sympy's cancel, and the
 verdicts come from solving c(p) = c(p*) at a random rational point p* with
 sympy's solve (global: one value in every solution; local: finitely many;
@@ -149,7 +149,7 @@ def first_order():
     return {"verdicts": full, "p2_known": known}
 
 
-# physics.md section 3, subject P2 (thesis Tables 5.2, 5.3).
+# docs/physics.md section 3, subject P2 (thesis Tables 5.2, 5.3).
 P2 = dict(
     m_arm="1.28", d_arm="0.163", l_arm="0.370", r_arm="0.039", d_load="0.360",
     d11="0.050", d12="0.285", d21="0.050", d22="0.255", x1t="0.116", x2t="0.130",

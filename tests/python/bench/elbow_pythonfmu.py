@@ -1,6 +1,6 @@
 """The bundled elbow (subject P2, free swing from 90 deg) written by hand as
 a PythonFMU slave: what a user might pick instead of `msk build`. The
-equations are those of shared/physics.md section 3; the integrator is
+equations are those of docs/physics.md section 3; the integrator is
 classical RK4 with 0.25 ms sub-steps inside each communication step (no
 event location: the max() of slack tendons and the limit branches are
 evaluated pointwise)."""
