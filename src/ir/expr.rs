@@ -912,10 +912,13 @@ impl Dag {
         debug_assert!(var.is_leaf());
         let zero = self.constant(0.0);
         let one = self.constant(1.0);
-        // Derivatives of every node up to e, in topological order; nodes
-        // that do not depend on var get 0 without work.
-        let mut d: Vec<NodeId> = Vec::with_capacity(e.index() + 1);
-        for i in 0..=e.index() {
+        // Derivatives of the nodes e depends on, in topological order; nodes
+        // that do not depend on var get 0 without work. Only e's cone: the
+        // whole prefix of the DAG would include every earlier derivative,
+        // so each new derivative would differentiate all previous ones.
+        let cone = self.cone(e);
+        let mut d: Vec<NodeId> = vec![zero; e.index() + 1];
+        for i in (0..=e.index()).filter(|&i| cone[i]) {
             let n = self.nodes[i];
             let di = match n {
                 _ if n == var => one,
@@ -1004,15 +1007,28 @@ impl Dag {
                 }
                 Node::Select(s, a, b) => self.select(s as usize, d[a.index()], d[b.index()]),
             };
-            d.push(di);
+            d[i] = di;
         }
         d[e.index()]
+    }
+
+    /// Marks of the nodes `e` depends on (itself included), indexed up to e.
+    fn cone(&self, e: NodeId) -> Vec<bool> {
+        let mut mark = vec![false; e.index() + 1];
+        let mut stack = vec![e];
+        while let Some(id) = stack.pop() {
+            if !std::mem::replace(&mut mark[id.index()], true) {
+                stack.extend(self.nodes[id.index()].children());
+            }
+        }
+        mark
     }
 
     /// Direct evaluation of one node (slow; for checks, not simulation).
     pub fn eval(&self, e: NodeId, leaves: &Leaves) -> f64 {
         let mut v = vec![0.0; e.index() + 1];
-        for i in 0..=e.index() {
+        let cone = self.cone(e);
+        for i in (0..=e.index()).filter(|&i| cone[i]) {
             v[i] = self.eval_node(self.nodes[i], &v, leaves);
         }
         v[e.index()]
