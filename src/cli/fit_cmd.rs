@@ -41,8 +41,10 @@ pub struct FitArgs {
     /// lm or nelder-mead (default: lm for lsq, nelder-mead for mae).
     #[arg(long)]
     pub method: Option<String>,
-    /// guess, thesis (three seeds, then restarts to 3 s.f.) or a number of spread starts.
-    #[arg(long, default_value = "guess")]
+    /// global (earlier values, the thesis seeds and a space-filling design until two starts
+    /// agree on the best objective), guess, thesis (three seeds, then restarts to 3 s.f.)
+    /// or a number of spread starts.
+    #[arg(long, default_value = "global")]
     pub seeds: String,
     /// Synchronise motion-capture data to the release (thesis 5.4).
     #[arg(long)]
@@ -269,13 +271,17 @@ pub fn fit_options(a: &FitArgs) -> Result<FitOptions> {
         ));
     }
     let seeds = match a.seeds.as_str() {
+        "global" => Seeds::Global {
+            first: Vec::new(),
+            max_starts: crate::fit::GLOBAL_MAX_STARTS,
+        },
         "guess" => Seeds::Guess,
         "thesis" => Seeds::Thesis,
         n => match n.parse::<usize>() {
             Ok(k) if k >= 1 => Seeds::Spread(k),
             _ => {
                 return Err(Error::msg(format!(
-                    "--seeds {n}: use guess, thesis or a number of starts"
+                    "--seeds {n}: use global, guess, thesis or a number of starts"
                 )));
             }
         },

@@ -10,6 +10,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod columns;
+pub mod global;
 pub mod lm;
 pub mod stats;
 
@@ -66,7 +67,27 @@ pub enum Seeds {
     Spread(usize),
     /// Explicit start points (in the order of the estimated parameters).
     List(Vec<Vec<f64>>),
+    /// Global search: the given points (earlier estimates), the thesis's
+    /// seeds and a space-filling design through the bounds, start states
+    /// from the data, in batches until the best objective is reproduced by
+    /// at least two independent starts or `max_starts` have run.
+    Global {
+        first: Vec<Vec<f64>>,
+        max_starts: usize,
+    },
 }
+
+/// Starts whose objective lies within this share of the best found the
+/// same optimum (LM stops at a relative cost change of 1e-10; distinct
+/// local minima of these problems differ by far more).
+pub const SAME_OPTIMUM: f64 = 2e-3;
+
+/// A parameter is pinned down when its 95 % half-width is below this share
+/// of its range (the width of its bounds, else its scale).
+pub const PINNED_SHARE: f64 = 0.1;
+
+/// Default number of starts a global search may use.
+pub const GLOBAL_MAX_STARTS: usize = 24;
 
 #[derive(Clone, Debug)]
 pub struct FitOptions {
@@ -671,20 +692,27 @@ impl Problem {
     /// Multi-start fit (starts in parallel), then the statistics at the best.
     pub fn fit(&self, opts: &FitOptions) -> Result<FitResult> {
         let t0 = std::time::Instant::now();
-        let seeds = self.seeds(&opts.seeds);
-        for s in &seeds {
-            if s.len() != self.vars.len() {
-                return Err(Error::msg(format!(
-                    "a seed has {} values for {} estimated parameters",
-                    s.len(),
-                    self.vars.len()
-                )));
+        let mut starts: Vec<Start> = match &opts.seeds {
+            Seeds::Global { first, max_starts } => {
+                self.global_starts(first, *max_starts, opts.optimizer, opts.max_iter)?
             }
-        }
-        let mut starts: Vec<Start> = seeds
-            .par_iter()
-            .filter_map(|s| self.optimize_from(s, opts.optimizer, opts.max_iter))
-            .collect();
+            other => {
+                let seeds = self.seeds(other);
+                for s in &seeds {
+                    if s.len() != self.vars.len() {
+                        return Err(Error::msg(format!(
+                            "a seed has {} values for {} estimated parameters",
+                            s.len(),
+                            self.vars.len()
+                        )));
+                    }
+                }
+                seeds
+                    .par_iter()
+                    .filter_map(|s| self.optimize_from(s, opts.optimizer, opts.max_iter))
+                    .collect()
+            }
+        };
         if starts.is_empty() {
             return Err(Error::msg(
                 "fit: every start failed (the simulation fails at the seeds; check the bounds and guesses)",
@@ -719,6 +747,7 @@ impl Problem {
             pb.finish_and_clear();
         }
         let mut res = self.statistics(&best.x)?;
+        res.reproduced = global::reproduced(&starts);
         res.starts = starts;
         res.cycles = cycles;
         res.converged = best.converged;
@@ -828,7 +857,10 @@ impl Problem {
                 || jtj[(i, i)] <= 0.0;
             let at_bound = x[i] <= v.lower + 1e-9 * v.scale || x[i] >= v.upper - 1e-9 * v.scale;
             let half = if unpinned { f64::INFINITY } else { tq * se };
-            let loose = !(half < x[i].abs().max(1e-12));
+            // Judged against the parameter's range (its bounds, else its
+            // scale), not its distance from zero: an angle is as well
+            // pinned down whatever its origin.
+            let loose = !(half < PINNED_SHARE * v.scale);
             params.push(ParamResult {
                 name: v.name.clone(),
                 param: v.param.clone(),
@@ -865,6 +897,8 @@ impl Problem {
             x: x.to_vec(),
             residuals: r,
             starts: Vec::new(),
+            reproduced: 0,
+            warnings: Vec::new(),
             cycles: 0,
             converged: true,
             reason: String::new(),
@@ -989,7 +1023,7 @@ pub struct ParamResult {
     pub ci95: [f64; 2],
     pub at_bound: bool,
     /// The data pin it down: not in a near-singular direction and its
-    /// interval is narrower than its value.
+    /// 95 % half-width is below `PINNED_SHARE` of its range.
     pub identifiable: bool,
     pub trial: Option<String>,
 }
@@ -1037,6 +1071,11 @@ pub struct FitResult {
     pub x: Vec<f64>,
     pub residuals: Vec<f64>,
     pub starts: Vec<Start>,
+    /// How many starts reached the best objective.
+    pub reproduced: usize,
+    /// Fitted values the data contradict (a start state far from the
+    /// first samples).
+    pub warnings: Vec<String>,
     pub cycles: usize,
     pub converged: bool,
     pub reason: String,
@@ -1105,6 +1144,8 @@ impl FitResult {
             "starts": self.starts.iter().map(|s| json!({
                 "seed": s.x0, "objective": s.objective, "iterations": s.iterations, "converged": s.converged,
             })).collect::<Vec<_>>(),
+            "starts_reproducing_best": self.reproduced,
+            "warnings": self.warnings,
             "restart_cycles": self.cycles,
             "converged": self.converged,
             "stop_reason": self.reason,
@@ -1125,6 +1166,16 @@ impl FitResult {
             self.evaluations,
             self.seconds
         );
+        if self.starts.len() > 1 {
+            s.push_str(&format!(
+                "  {} starts; {} reached the best objective\n",
+                self.starts.len(),
+                self.reproduced
+            ));
+        }
+        for w in &self.warnings {
+            s.push_str(&format!("  warning: {w}\n"));
+        }
         for p in &self.params {
             let u = &p.unit;
             let show = |v: f64| crate::ir::print::fmt_sig(crate::units::from_si(v, u));
