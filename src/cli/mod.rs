@@ -421,14 +421,16 @@ fn check(m: &ModelArgs) -> Result<()> {
 }
 
 fn ode(m: &ModelArgs, experiment: Option<String>, json: bool) -> Result<()> {
-    let c = compile_file(
-        &m.file,
-        &Options {
-            subject: m.subject.clone(),
-            experiment,
-            sets: vec![],
-        },
-    )?;
+    // The expanded equations, whatever the size: they are what is shown.
+    let opts = Options {
+        subject: m.subject.clone(),
+        experiment,
+        sets: vec![],
+    };
+    let c = compile::compile_path_with(&m.file, &opts, compile::Form::Symbolic)?;
+    if !c.warnings.is_empty() {
+        eprint!("{}", c.render_warnings());
+    }
     if json {
         let s = serde_json::to_string(&c.model).map_err(|e| Error::msg(format!("JSON: {e}")))?;
         stdout(&format!("{s}\n"))

@@ -48,6 +48,8 @@ pub struct JointGeom {
     pub child: String,
     /// A slider's direction in its parent's frame.
     pub axis: Option<NodeId>,
+    /// The child frame's constant rotation.
+    pub offset: NodeId,
 }
 
 #[derive(Clone, Debug)]
@@ -60,7 +62,27 @@ pub struct MassElement {
     pub phi: NodeId,
     /// Inertia about the element's own centre of mass.
     pub inertia: NodeId,
+    /// Its centre in the segment's frame.
+    pub u: NodeId,
+    pub v: NodeId,
 }
+
+/// How the equations of motion are built.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Form {
+    /// The expanded Lagrangian below (readable; `msk ode`).
+    Symbolic,
+    /// The articulated-body recursion (recursive.rs): M = I, f = q''.
+    Recursive,
+    /// Recursive from `RECURSIVE_FROM` coordinates on, and for no model
+    /// with Coulomb friction (whose stuck constraint needs M itself).
+    #[default]
+    Auto,
+}
+
+/// Coordinates from which the recursion is faster than the expanded
+/// equations, both to compile and per evaluation (measured: README).
+pub const RECURSIVE_FROM: usize = 4;
 
 /// A planar pose: origin (along, across) and angle, in some frame.
 #[derive(Clone, Copy, Debug)]
@@ -89,6 +111,10 @@ pub struct Mechanics {
     pub masses: Vec<MassElement>,
     pub drags: Vec<(NodeId, NodeId)>,
     pub mass_matrix: Vec<NodeId>,
+    pub form: Form,
+    /// Recursive form: the articulated pivots, positive exactly where M is
+    /// positive definite (checked over the range instead of M).
+    pub pivots: Vec<NodeId>,
 }
 
 impl Ctx<'_> {
@@ -587,6 +613,7 @@ impl Ctx<'_> {
             parent: j.parent.name.clone(),
             child: j.child.name.clone(),
             axis: slider_axis,
+            offset,
         }
     }
 
@@ -746,6 +773,8 @@ impl Ctx<'_> {
                 y,
                 phi: frame.phi,
                 inertia: i_com,
+                u: cu,
+                v: cv,
             });
             for load in &body.loads {
                 let Some((lm, lmv)) = self.lower_value(&load.mass, Dim::MASS, "a load mass") else {
@@ -770,6 +799,8 @@ impl Ctx<'_> {
                     y: ly,
                     phi: frame.phi,
                     inertia: z,
+                    u: lu,
+                    v: lv,
                 });
             }
             if let Some(d) = &body.drag
@@ -1182,6 +1213,92 @@ impl Ctx<'_> {
         let (Some(gx), Some(gy)) = (self.mech.gx, self.mech.gy) else {
             return;
         };
+        let recursive = match self.mech.form {
+            Form::Symbolic => false,
+            Form::Recursive => true,
+            Form::Auto => n >= RECURSIVE_FROM && self.frictions.is_empty(),
+        };
+        self.add_drags();
+        let (kinetic, potential, gravity_force) = if recursive {
+            let r = self.articulated(gx, gy);
+            self.forces = r.accelerations;
+            self.mech.pivots = r.pivots;
+            let (zero, one) = (self.dag.constant(0.0), self.dag.constant(1.0));
+            self.mech.mass_matrix = (0..n * n)
+                .map(|k| if k % (n + 1) == 0 { one } else { zero })
+                .collect();
+            (r.kinetic, r.potential, r.gravity)
+        } else {
+            self.lagrangian(gx, gy)
+        };
+        self.quantity(
+            "energy.kinetic",
+            Dim::ENERGY,
+            kinetic,
+            "kinetic energy of all segments and loads",
+        );
+        self.quantity(
+            "energy.potential",
+            Dim::ENERGY,
+            potential,
+            "gravitational potential energy",
+        );
+        let elastic = self.dag.sum(self.elastic.clone());
+        self.quantity(
+            "energy.elastic",
+            Dim::ENERGY,
+            elastic,
+            "energy in stretched muscle, tendon and limit springs",
+        );
+        let total = self.dag.add(kinetic, potential);
+        let total = self.dag.add(total, elastic);
+        self.quantity(
+            "energy.total",
+            Dim::ENERGY,
+            total,
+            "kinetic, gravitational and elastic energy",
+        );
+        for (i, c) in self.coords.clone().iter().enumerate() {
+            let j = &self.file.joints[c.joint];
+            let dim = if j.kind == JointKind::Hinge {
+                Dim::TORQUE
+            } else {
+                Dim::FORCE
+            };
+            let name = if n == 1 {
+                "gravity.torque".to_string()
+            } else {
+                format!("gravity.torque.{}", c.name)
+            };
+            self.quantity(
+                &name,
+                dim,
+                gravity_force[i],
+                "generalized gravity force on the coordinate",
+            );
+        }
+    }
+
+    /// Quadratic drag of the segments, as generalized forces.
+    fn add_drags(&mut self) {
+        let n = self.mech.dof;
+        let qd: Vec<NodeId> = (0..n).map(|i| self.dag.state(n + i)).collect();
+        for (c, phi) in self.mech.drags.clone() {
+            let jp = self.gradient_q(phi);
+            let w = self.dot(&jp, &qd);
+            let aw = self.dag.func(crate::ir::expr::Func::Abs, w);
+            let t = self.dag.mul(w, aw);
+            let t = self.dag.mul(c, t);
+            let t = self.dag.neg(t);
+            self.add_generalized(t, &jp);
+        }
+    }
+
+    /// The expanded Lagrangian: M into `mech.mass_matrix`, gravity and the
+    /// velocity terms added to f; returns the kinetic and potential energy
+    /// and the generalized gravity forces.
+    fn lagrangian(&mut self, gx: NodeId, gy: NodeId) -> (NodeId, NodeId, Vec<NodeId>) {
+        let n = self.mech.dof;
         let zero = self.dag.constant(0.0);
         let mut mm = vec![zero; n * n];
         let mut kinetic = zero;
@@ -1252,67 +1369,13 @@ impl Ctx<'_> {
         for (i, g) in gravity_force.iter().enumerate() {
             self.forces[i] = self.dag.add(self.forces[i], *g);
         }
-        for (c, phi) in self.mech.drags.clone() {
-            let jp = self.gradient_q(phi);
-            let w = self.dot(&jp, &qd);
-            let aw = self.dag.func(crate::ir::expr::Func::Abs, w);
-            let t = self.dag.mul(w, aw);
-            let t = self.dag.mul(c, t);
-            let t = self.dag.neg(t);
-            self.add_generalized(t, &jp);
-        }
         for r in 0..n {
             for c in 0..r {
                 mm[r * n + c] = mm[c * n + r];
             }
         }
         self.mech.mass_matrix = mm;
-        self.quantity(
-            "energy.kinetic",
-            Dim::ENERGY,
-            kinetic,
-            "kinetic energy of all segments and loads",
-        );
-        self.quantity(
-            "energy.potential",
-            Dim::ENERGY,
-            potential,
-            "gravitational potential energy",
-        );
-        let elastic = self.dag.sum(self.elastic.clone());
-        self.quantity(
-            "energy.elastic",
-            Dim::ENERGY,
-            elastic,
-            "energy in stretched muscle, tendon and limit springs",
-        );
-        let total = self.dag.add(kinetic, potential);
-        let total = self.dag.add(total, elastic);
-        self.quantity(
-            "energy.total",
-            Dim::ENERGY,
-            total,
-            "kinetic, gravitational and elastic energy",
-        );
-        for (i, c) in self.coords.clone().iter().enumerate() {
-            let j = &self.file.joints[c.joint];
-            let dim = if j.kind == JointKind::Hinge {
-                Dim::TORQUE
-            } else {
-                Dim::FORCE
-            };
-            let name = if n == 1 {
-                "gravity.torque".to_string()
-            } else {
-                format!("gravity.torque.{}", c.name)
-            };
-            self.quantity(
-                &name,
-                dim,
-                gravity_force[i],
-                "generalized gravity force on the coordinate",
-            );
-        }
+        (kinetic, potential, gravity_force)
     }
 
     /// Acceleration of a segment's origin at q'' = 0 (centripetal and

@@ -15,7 +15,10 @@ mod mechanics;
 mod muscles;
 pub mod names;
 mod params;
+mod recursive;
 mod sanity;
+
+pub use mechanics::{Form, RECURSIVE_FROM};
 
 use crate::diag::{Diagnostic, Error, Result, Source};
 use crate::ir::expr::{Dag, Leaves, NodeId};
@@ -54,15 +57,27 @@ impl Compiled {
 
 /// Reads and compiles a `.msk` file.
 pub fn compile_path(path: &Path, opts: &Options) -> Result<Compiled> {
+    compile_path_with(path, opts, Form::Auto)
+}
+
+/// Reads and compiles a `.msk` file with the equations in the given form.
+pub fn compile_path_with(path: &Path, opts: &Options, form: Form) -> Result<Compiled> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::msg(format!("{}: cannot read: {e}", path.display())))?;
-    compile(&Source::new(path.display().to_string(), text), opts)
+    compile_with(&Source::new(path.display().to_string(), text), opts, form)
 }
 
 /// Compiles source text.
 pub fn compile(source: &Arc<Source>, opts: &Options) -> Result<Compiled> {
+    compile_with(source, opts, Form::Auto)
+}
+
+/// Compiles source text with the equations of motion in the given form
+/// (`msk ode` shows the symbolic one).
+pub fn compile_with(source: &Arc<Source>, opts: &Options, form: Form) -> Result<Compiled> {
     let file = syntax::parse(source)?;
     let mut cx = Ctx::new(source, &file);
+    cx.mech.form = form;
     cx.run(opts)?;
     let errors = cx.diags.iter().any(|d| d.is_error());
     if errors {

@@ -360,7 +360,7 @@ impl Ctx<'_> {
         let roots: Vec<NodeId> = checks
             .iter()
             .map(|c| c.expr)
-            .chain(self.mech.mass_matrix.iter().copied())
+            .chain(self.mass_check_roots().iter().copied())
             .collect();
         let mut failed = vec![false; checks.len()];
         let mut mass_failed = false;
@@ -379,10 +379,7 @@ impl Ctx<'_> {
                 }
             }
             if !mass_failed && n > 0 {
-                let mm = nalgebra::DMatrix::from_row_slice(n, n, &v[checks.len()..]);
-                if !mm.iter().all(|x| x.is_finite())
-                    || nalgebra::linalg::Cholesky::new(mm).is_none()
-                {
+                if !self.positive_definite(&v[checks.len()..]) {
                     mass_failed = true;
                     let at = self.show_coords(&q);
                     let span = self
@@ -400,6 +397,27 @@ impl Ctx<'_> {
                 }
             }
         }
+    }
+
+    /// What shows M positive definite: M itself, or the recursion's pivots.
+    fn mass_check_roots(&self) -> &[NodeId] {
+        if self.mech.pivots.is_empty() {
+            &self.mech.mass_matrix
+        } else {
+            &self.mech.pivots
+        }
+    }
+
+    fn positive_definite(&self, values: &[f64]) -> bool {
+        let n = self.mech.dof;
+        if !values.iter().all(|x| x.is_finite()) {
+            return false;
+        }
+        if !self.mech.pivots.is_empty() {
+            return values.iter().all(|&d| d > 0.0);
+        }
+        let mm = nalgebra::DMatrix::from_row_slice(n, n, values);
+        nalgebra::linalg::Cholesky::new(mm).is_some()
     }
 
     fn start_span(&self, i: usize) -> Option<Span> {

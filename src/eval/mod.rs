@@ -143,6 +143,8 @@ pub struct Evaluator {
     signal: Program,
     n: usize,
     n_other: usize,
+    /// M = I (the recursive form, whose f is already q''): no solve.
+    identity_mass: bool,
     /// Roots of `rhs`: M (n*n), f (n), other, then per friction
     /// [velocity, jacobian (n), torque].
     friction_base: usize,
@@ -185,7 +187,12 @@ impl Evaluator {
         let sig_roots: Vec<_> = model.inputs.iter().map(|u| u.signal).collect();
         let signal = Program::new(&model.dag, &sig_roots);
         let n_other = d.other.len();
+        let identity_mass =
+            d.mass_matrix.iter().enumerate().all(|(k, m)| {
+                model.dag.as_const(*m) == Some(if k % (n + 1) == 0 { 1.0 } else { 0.0 })
+            });
         Evaluator {
+            identity_mass,
             model,
             rhs,
             zc,
@@ -306,6 +313,12 @@ impl Evaluator {
         dx[..n].copy_from_slice(&x[n..2 * n]);
         for j in 0..self.n_other {
             dx[2 * n + j] = slot.prog.root(&slot.regs, n * n + n + j);
+        }
+        if modes.friction.is_empty() && self.identity_mass {
+            for i in 0..n {
+                dx[n + i] = slot.prog.root(&slot.regs, n * n + i);
+            }
+            return dx[n..2 * n].iter().all(|a| a.is_finite());
         }
         // One and two coordinates without friction: solve in place (the
         // common case, and worth the few lines: no vectors touched).

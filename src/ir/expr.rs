@@ -260,6 +260,13 @@ impl Dag {
         self.intern(n)
     }
 
+    /// A node exactly as given (hash-consed, not normalised): for numeric
+    /// recursions whose canonical sums would grow with the model.
+    pub fn plain(&mut self, n: Node) -> NodeId {
+        debug_assert!(n.children().all(|c| c.index() < self.nodes.len()));
+        self.intern(n)
+    }
+
     /// c * prod(f^e) of a node (a non-product node is its own factor).
     fn prod_parts(&self, id: NodeId) -> (f64, Factors) {
         match self.node(id) {
