@@ -4,6 +4,9 @@
 //! them; then the same analysis in sympy (tests/python/ident_sympy.py,
 //! derived from physics.md by hand, with the interpreter in $MSK_PYTHON or
 //! the repository's .venv) timed in the same run, and the ratio printed.
+//! Then the three-link chain of tests/data/ident/chain3.msk with 6, 9 and 12
+//! unknowns, each beside sympy's time for the same case (descriptor form,
+//! `ident_sympy.py --chain K`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use msk::ident::{Options, analyse_path};
@@ -81,5 +84,67 @@ fn against_sympy(_c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench, against_sympy);
+fn python() -> std::path::PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::env::var_os("MSK_PYTHON")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| root.join(".venv/bin/python"))
+}
+
+/// The unknowns beyond the model's six, for 6, 9 and 12.
+fn chain_estimate(k: usize) -> Vec<String> {
+    let extra = ["m1", "m2", "m3", "a1", "a2", "a3"];
+    extra[..k - 6].iter().map(|s| s.to_string()).collect()
+}
+
+fn chain(c: &mut Criterion) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("tests/data/ident/chain3.msk");
+    let mut g = c.benchmark_group("ident chain3");
+    g.sample_size(10);
+    for k in [6, 9, 12] {
+        let opts = Options {
+            estimate: chain_estimate(k),
+            ..Options::default()
+        };
+        g.bench_function(format!("{k} unknowns"), |b| {
+            b.iter(|| black_box(analyse_path(black_box(&path), &opts).expect("analysis")))
+        });
+    }
+    g.finish();
+    // The same cases in sympy, once each, in this run.
+    for k in [6, 9, 12] {
+        let opts = Options {
+            estimate: chain_estimate(k),
+            ..Options::default()
+        };
+        let t0 = Instant::now();
+        black_box(analyse_path(&path, &opts).expect("analysis"));
+        let ours = t0.elapsed().as_secs_f64();
+        let out = Command::new(python())
+            .arg(root.join("tests/python/ident_sympy.py"))
+            .arg("--chain")
+            .arg(k.to_string())
+            .output();
+        let theirs = out.ok().filter(|o| o.status.success()).and_then(|o| {
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).ok()?;
+            v["seconds"][format!("chain3_{k}")].as_f64()
+        });
+        match theirs {
+            Some(t) => println!(
+                "ident chain3 {k} unknowns: msk {:.3} s, sympy {:.1} s: sympy / msk = {:.0}",
+                ours,
+                t,
+                t / ours
+            ),
+            None => println!(
+                "ident chain3 {k} unknowns: msk {:.3} s; sympy not run ({} has no sympy)",
+                ours,
+                python().display()
+            ),
+        }
+    }
+}
+
+criterion_group!(benches, bench, against_sympy, chain);
 criterion_main!(benches);

@@ -1,4 +1,4 @@
-//! `msk ident`: structural identifiability (issue 4). Verdicts of the
+//! `msk ident`: structural identifiability. Verdicts of the
 //! muscle models, the thesis's first-order example and the elbow protocol,
 //! checked against independent derivations (tests/python/ident_sympy.py
 //! derives each system from the element laws of physics.md with sympy),
@@ -537,14 +537,19 @@ fn exact_linearisation_matches_the_numerical_jacobian() {
         ("elbow.msk", "exp1"),
     ] {
         let r = analyse(file, &[exp], &[], &[]);
-        let e = &r.experiments[0];
+        // exp1 rests inside the extension limit, where its "when entering"
+        // damping switches with the velocity's sign: one side each, and the
+        // side the simulator's modes at the point pick must match.
+        let sides = if exp == "exp1" { 2 } else { 1 };
+        assert_eq!(r.experiments.len(), sides, "{file} {exp}");
+        let e0 = &r.experiments[0];
         let c = common::load(file, None, Some(exp), &[]);
         let m = &c.model;
         let ns = m.states.len();
         let knowns: Vec<Node> = (0..ns).map(|i| Node::State(i as u32)).collect();
         let jac = Jacobian::new(m, &knowns, &[]);
         let mut ws = jac.workspace(&m.param_values());
-        let x = &e.op.states_f64;
+        let x = &e0.op.states_f64;
         let modes = Modes {
             switches: {
                 let ev = msk::eval::Evaluator::new(m.clone());
@@ -556,16 +561,27 @@ fn exact_linearisation_matches_the_numerical_jacobian() {
             .eval(&mut ws, 0.0, x, &vec![0.0; m.inputs.len()], &modes)
             .expect("regular");
         let nominal = r.syms.nominal_point();
-        for i in 0..ns {
-            for j in 0..ns {
-                let exact = e.lin.a[i][j].eval_f64(&nominal);
-                let f = num.dx[(i, j)];
-                assert!(
-                    (exact - f).abs() <= 1e-9 * (1.0 + f.abs()),
-                    "{file} {exp}: A[{i},{j}] exact {exact} numerical {f}"
-                );
+        // The linear model is E dx' = A dx: A against E times the Jacobian.
+        let mismatch = |e: &ident::Experiment| -> Option<String> {
+            let e_at = |i: usize, k: usize| -> f64 {
+                match &e.lin.e {
+                    Some(m) => m[i][k].eval_f64(&nominal),
+                    None => f64::from(u8::from(i == k)),
+                }
+            };
+            for i in 0..ns {
+                for j in 0..ns {
+                    let exact = e.lin.a[i][j].eval_f64(&nominal);
+                    let f: f64 = (0..ns).map(|k| e_at(i, k) * num.dx[(k, j)]).sum();
+                    if (exact - f).abs() > 1e-9 * (1.0 + f.abs()) {
+                        return Some(format!("A[{i},{j}] exact {exact} numerical {f}"));
+                    }
+                }
             }
-        }
+            None
+        };
+        let misses: Vec<String> = r.experiments.iter().filter_map(mismatch).collect();
+        assert_eq!(misses.len(), sides - 1, "{file} {exp}: {misses:?}");
     }
 }
 
@@ -725,4 +741,271 @@ fn command_line_json_text_and_markdown() {
     let out = msk(&["ident", file, "--rest", "theta=1kg"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("is not a unit of `theta`"));
+}
+
+fn case(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/ident")
+        .join(name)
+}
+
+fn analyse_case(name: &str, opts: &Options) -> Report {
+    match analyse_path(&case(name), opts) {
+        Ok(r) => r,
+        Err(e) => panic!("{}", e.render()),
+    }
+}
+
+fn verdicts_of(a: &msk::ident::verdict::Analysis) -> Vec<(String, &'static str)> {
+    a.params
+        .iter()
+        .map(|p| (p.name.clone(), p.verdict.as_str()))
+        .collect()
+}
+
+/// Verdicts of an analysis against a sympy case, parameter by parameter.
+fn assert_analysis_as_sympy(a: &msk::ident::verdict::Analysis, case: &str) {
+    let want = &sympy()[case];
+    let want = want.get("verdicts").unwrap_or(want);
+    let got = verdicts_of(a);
+    assert_eq!(
+        got.len(),
+        want.as_object().map(|o| o.len()).unwrap_or(0),
+        "{case}: {got:?} vs {want}"
+    );
+    for (name, v) in &got {
+        assert_eq!(
+            want[name.as_str()].as_str(),
+            Some(*v),
+            "{case}: `{name}` is {v} here, {} in sympy",
+            want[name.as_str()]
+        );
+    }
+}
+
+#[test]
+fn every_set_to_measure_is_checked_not_guessed() {
+    // Six parallel extensors: the swing shows sum k and sum b; any ten
+    // measured leaving one k and one b makes those two global, for all 36
+    // sets (sympy solves each).
+    let r = analyse_case("six_extensors.msk", &Options::default());
+    assert_same_as_sympy(&r, "six_extensors");
+    let py = sympy()["six_extensors"]["if_known"].as_object().unwrap();
+    assert_eq!(r.verdicts.if_known.len(), 36);
+    for k in &r.verdicts.if_known {
+        let mut names = k.parameters.clone();
+        names.sort();
+        let key = names.join(",");
+        assert!(k.checked, "{key} not checked");
+        assert_eq!(k.then, Verdict::Global, "{key}");
+        assert_eq!(py[&key], serde_json::json!(["global"]), "{key}");
+    }
+    let j = r.json();
+    assert!(
+        j["if_known"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|k| k["checked"] == true && k["then"] == "global")
+    );
+}
+
+#[test]
+fn a_release_across_a_kink_at_rest_is_analysed_on_both_sides() {
+    // The rest hangs exactly on the limit's surface and the release swings
+    // across it: both one-sided linearisations, their union the verdict.
+    let r = analyse_case("kink.msk", &Options::default());
+    assert_eq!(r.experiments.len(), 2, "one linearisation per side");
+    assert!(
+        r.experiments[0].name.contains("on"),
+        "{}",
+        r.experiments[0].name
+    );
+    assert!(
+        r.experiments[1].name.contains("off"),
+        "{}",
+        r.experiments[1].name
+    );
+    assert_same_as_sympy(&r, "kink_both_sides");
+    assert_eq!(r.verdict("k"), Some(Verdict::Global));
+    // The slack side alone would miss k: shown as that side's, not the
+    // experiment's.
+    let (name, alone) = &r.per_experiment[1];
+    assert!(name.contains("off"));
+    assert_analysis_as_sympy(alone, "kink_slack_side_alone");
+    let text = r.text();
+    assert!(text.contains("the release crosses it"), "{text}");
+}
+
+#[test]
+fn a_sensor_delay_is_identifiable_and_its_offset_shows_at_rest() {
+    let r = analyse_case("sensor.msk", &Options::default());
+    assert_same_as_sympy(&r, "sensor");
+    assert_eq!(r.verdict("T"), Some(Verdict::Global));
+    let s = r.with_static.as_ref().expect("the rest reading is used");
+    assert_analysis_as_sympy(s, "sensor_with_static");
+    let off = s.params.iter().find(|p| p.name == "off").unwrap();
+    assert_eq!(off.verdict, Verdict::Global);
+    let j = r.json();
+    assert_eq!(
+        j["with_static_balance"]["parameters"]["off"]["verdict"],
+        "global"
+    );
+    assert_eq!(j["parameters"]["T"]["verdict"], "global");
+}
+
+#[test]
+fn an_equilibrium_start_as_a_formula_or_a_number_gives_the_same_verdicts() {
+    for exp in ["formula", "number"] {
+        let opts = Options {
+            experiments: vec![exp.into()],
+            rest: vec!["x=0.3981m".into()],
+            ..Options::default()
+        };
+        let r = analyse_case("rest_formula.msk", &opts);
+        assert_same_as_sympy(&r, "rest_formula");
+        let s = r.with_static.as_ref().expect("static balance");
+        assert_analysis_as_sympy(s, "rest_formula_with_static");
+        assert!(r.experiments[0].lin.x0.is_none(), "{exp}: no release");
+    }
+}
+
+const TORQUED: &str = r#"
+model torqued "A pendulum under a constant torque"
+gravity 9.81 m/s^2 down
+param m = 0.5 kg
+param l = 0.3 m
+estimate I : kg m^2 = 0.05 kg m^2 in [0.001 kg m^2, 1 kg m^2] guess 0.04 kg m^2
+estimate c : N m s/rad = 0.02 N m s/rad in [0 N m s/rad, 1 N m s/rad] guess 0.01 N m s/rad
+segment ground fixed
+segment bar { mass m  com l  inertia I about joint }
+joint pivot hinge ground -> bar { coordinate theta start 0.3 rad  damping c }
+input tau : N m torque on pivot
+output theta
+experiment push { tau = 5 N m  duration 2 s }
+"#;
+
+#[test]
+fn a_given_rest_that_is_no_equilibrium_is_refused() {
+    // 5 N m exceeds m g l = 1.47 N m: no angle balances it, whatever I and c.
+    let opts = Options {
+        rest: vec!["theta=1rad".into()],
+        ..Options::default()
+    };
+    let src = Source::new("torqued.msk".to_string(), TORQUED.to_string());
+    let e = analyse_source(&src, &opts).expect_err("refused");
+    let msg = e.render();
+    assert!(msg.contains("not an equilibrium"), "{msg}");
+    assert!(msg.contains("theta"), "{msg}");
+}
+
+#[test]
+fn an_estimated_wrap_radius_is_analysed() {
+    let r = analyse_case("wrap.msk", &Options::default());
+    assert_same_as_sympy(&r, "wrap");
+    let notes = r.experiments[0].op.notes.join("\n");
+    assert!(
+        notes.contains("static balance of `theta` is not used"),
+        "{notes}"
+    );
+    // k and r enter only as k r^2: the combination is reported.
+    assert!(
+        r.verdicts
+            .combinations
+            .iter()
+            .any(|c| c.expr == "k*r^2" || c.expr == "r^2*k"),
+        "{:?}",
+        r.verdicts.combinations
+    );
+}
+
+#[test]
+fn a_start_inside_a_soft_limit_is_repeated_in_the_report() {
+    // Elbow exp3 starts at 45 deg, inside the 50 deg flexion limit.
+    let r = analyse("elbow.msk", &["exp3"], &[], &[]);
+    let notes = r.experiments[0].op.notes.join("\n");
+    assert!(notes.contains("inside a soft joint limit"), "{notes}");
+    assert!(notes.contains("k_lim"), "{notes}");
+    assert!(r.text().contains("inside a soft joint limit"));
+}
+
+#[test]
+fn a_three_link_chain_in_descriptor_form() {
+    let r = analyse_case("chain3.msk", &Options::default());
+    assert_same_as_sympy(&r, "chain3_6");
+    assert!(
+        r.experiments[0].lin.e.is_some(),
+        "M kept in E, not inverted"
+    );
+    // Twelve unknowns finish too (timed in benches/ident.rs, not here).
+    let opts = Options {
+        estimate: ["m1", "m2", "m3", "a1", "a2", "a3"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        ..Options::default()
+    };
+    let r12 = analyse_case("chain3.msk", &opts);
+    assert_eq!(r12.verdicts.params.len(), 12);
+}
+
+#[test]
+fn practical_intervals_on_data_beside_the_structural_verdicts() {
+    // Thesis elbow, P2, six bundled trials: b_arm and b_m2 structurally
+    // tied (they enter every linearisation as b_arm + b_m2 d21^2), yet the
+    // data separate them; the structural verdicts are unchanged by --data.
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut args: Vec<String> = [
+        "ident",
+        "models/elbow.msk",
+        "--subject",
+        "P2",
+        "--experiment",
+        "exp2",
+        "--experiment",
+        "exp3",
+        "--json",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args[1] = format!("{root}/models/elbow.msk");
+    for e in [
+        "exp2", "exp2_1kg", "exp2_2kg", "exp3", "exp3_1kg", "exp3_2kg",
+    ] {
+        args.push("--data".into());
+        args.push(format!("{root}/models/data/elbow_P2_{e}.csv@{e}"));
+    }
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = msk(&refs);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let p = &j["parameters"];
+    assert_eq!(p["b_arm"]["verdict"], "unidentifiable");
+    assert_eq!(p["b_m2"]["verdict"], "unidentifiable");
+    assert_eq!(p["b_arm"]["practical"]["identifiable"], true, "{p}");
+    // The values the example data were simulated with (thesis Table 5.3)
+    // lie in every interval that claims to pin its parameter down.
+    let truth = [
+        ("b_arm", 0.285),
+        ("k_m1", 218.0),
+        ("b_m1", 0.188),
+        ("k_m2", 148.0),
+        ("b_m2", 0.192),
+        ("k_lim", 0.0436),
+        ("b_lim", 0.306),
+    ];
+    for (name, t) in truth {
+        let q = &p[name]["practical"];
+        if q["identifiable"] == true {
+            let lo = q["ci95"][0].as_f64().unwrap();
+            let hi = q["ci95"][1].as_f64().unwrap();
+            assert!(lo <= t && t <= hi, "{name}: {t} outside [{lo}, {hi}]");
+        }
+    }
+    assert_eq!(j["practical"]["trials"].as_array().unwrap().len(), 6);
 }

@@ -1,10 +1,14 @@
 //! `msk ident FILE [--subject S] [--experiment E]... [--json]`: the
-//! structural identifiability report (src/ident).
+//! structural identifiability report (src/ident), and with `--data` (or
+//! `--trials`) the practical intervals of the same parameters on measured
+//! trials beside it.
 
+use super::fit_cmd::{self, FitArgs};
 use super::{ModelArgs, stdout};
-use crate::diag::{Error, Result};
+use crate::diag::{Error, Result, Source};
 use crate::ident::{self, Options};
-use clap::Args;
+use clap::{Args, Parser};
+use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct IdentArgs {
@@ -26,6 +30,13 @@ pub struct IdentArgs {
     /// Override a parameter: NAME=VALUE with a unit.
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub sets: Vec<String>,
+    /// Measured trials, as for `msk fit` (FILE[@EXPERIMENT], repeat): the
+    /// practical 95 % interval of each parameter on them, beside its verdict.
+    #[arg(long = "data", value_name = "FILE[@EXPERIMENT]")]
+    pub data: Vec<String>,
+    /// Trials listed in a TOML file, as for `msk fit --trials`.
+    #[arg(long)]
+    pub trials: Option<PathBuf>,
     /// Seed of the random points (the verdicts are deterministic for a seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -35,6 +46,44 @@ pub struct IdentArgs {
     /// Print the report as Markdown.
     #[arg(long, conflicts_with = "json")]
     pub markdown: bool,
+}
+
+/// `msk fit`'s own arguments, so that the trials are read exactly as it
+/// reads them.
+#[derive(Parser)]
+struct FitLine {
+    #[command(flatten)]
+    fit: FitArgs,
+}
+
+fn practical(a: &IdentArgs, report: &ident::Report) -> Result<ident::practical::Practical> {
+    let mut argv: Vec<String> = vec!["fit".into(), a.model.file.display().to_string()];
+    let mut push = |k: &str, v: String| {
+        argv.push(k.into());
+        argv.push(v);
+    };
+    for d in &a.data {
+        push("--data", d.clone());
+    }
+    if let Some(t) = &a.trials {
+        push("--trials", t.display().to_string());
+    }
+    if let Some(s) = &a.model.subject {
+        push("--subject", s.clone());
+    }
+    for s in &a.sets {
+        push("--set", s.clone());
+    }
+    let fa = FitLine::try_parse_from(&argv)
+        .map_err(|e| Error::msg(format!("ident --data: {e}")))?
+        .fit;
+    let text = std::fs::read_to_string(&a.model.file)
+        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", a.model.file.display())))?;
+    let source = Source::new(a.model.file.display().to_string(), text);
+    let specs = fit_cmd::trial_specs(&fa, &source)?;
+    let opts = fit_cmd::fit_options(&fa)?;
+    let names: Vec<String> = report.params.iter().map(|p| p.name.clone()).collect();
+    ident::practical::analyse(&source, &specs, &opts, &names)
 }
 
 pub fn run(a: &IdentArgs) -> Result<()> {
@@ -47,7 +96,10 @@ pub fn run(a: &IdentArgs) -> Result<()> {
         sets: a.sets.clone(),
         seed: a.seed.unwrap_or(ident::DEFAULT_SEED),
     };
-    let report = ident::analyse_path(&a.model.file, &opts)?;
+    let mut report = ident::analyse_path(&a.model.file, &opts)?;
+    if !a.data.is_empty() || a.trials.is_some() {
+        report.practical = Some(practical(a, &report)?);
+    }
     if a.json {
         let s =
             serde_json::to_string(&report.json()).map_err(|e| Error::msg(format!("JSON: {e}")))?;

@@ -217,10 +217,11 @@ pub fn groebner<F: Field>(input: &[GPoly<F>], max_pairs: usize) -> Result<Vec<GP
             g.push(r.monic());
         }
     }
-    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    // Each pair with the lcm of its leading monomials, computed once.
+    let mut pairs: Vec<(Mono, usize, usize)> = Vec::new();
     for j in 0..g.len() {
         for i in 0..j {
-            pairs.push((i, j));
+            pairs.push((lcm(g[i].lm(), g[j].lm()), i, j));
         }
     }
     let mut done: std::collections::HashSet<(usize, usize)> = Default::default();
@@ -231,16 +232,11 @@ pub fn groebner<F: Field>(input: &[GPoly<F>], max_pairs: usize) -> Result<Vec<GP
         }
         // Normal strategy: the pair with the smallest lcm.
         let k = (0..pairs.len())
-            .min_by(|&a, &b| {
-                let la = lcm(g[pairs[a].0].lm(), g[pairs[a].1].lm());
-                let lb = lcm(g[pairs[b].0].lm(), g[pairs[b].1].lm());
-                grevlex(&la, &lb)
-            })
+            .min_by(|&a, &b| grevlex(&pairs[a].0, &pairs[b].0))
             .unwrap_or(0);
-        let (i, j) = pairs.swap_remove(k);
+        let (l, i, j) = pairs.swap_remove(k);
         done.insert((i, j));
         let (li, lj) = (g[i].lm().to_vec(), g[j].lm().to_vec());
-        let l = lcm(&li, &lj);
         // Product criterion: coprime leading monomials reduce to zero.
         if li.iter().zip(&lj).all(|(a, b)| *a == 0 || *b == 0) {
             continue;
@@ -270,7 +266,7 @@ pub fn groebner<F: Field>(input: &[GPoly<F>], max_pairs: usize) -> Result<Vec<GP
             let idx = g.len();
             g.push(h.monic());
             for t in 0..idx {
-                pairs.push((t, idx));
+                pairs.push((lcm(g[t].lm(), g[idx].lm()), t, idx));
             }
         }
     }

@@ -13,11 +13,14 @@
 //!    the bounds' signs as additional information;
 //! 4. `report` prints it as text, Markdown or JSON.
 
+mod exact;
 pub mod field;
 pub mod groebner;
 pub mod linearise;
 pub mod poly;
+pub mod practical;
 mod report;
+mod rest;
 pub mod tf;
 pub mod verdict;
 
@@ -112,6 +115,8 @@ pub struct Report {
     pub per_experiment: Vec<(String, Analysis)>,
     pub seed: u64,
     pub notes: Vec<String>,
+    /// The same parameters fitted to measured trials (`--data`), if given.
+    pub practical: Option<practical::Practical>,
 }
 
 impl Report {
@@ -329,10 +334,9 @@ pub fn analyse_source(source: &Arc<Source>, opts: &Options) -> Result<Report> {
             .map(|p| syms.names.iter().position(|n| *n == p.name))
             .collect();
         let name = e.clone().unwrap_or_else(|| m.name.clone());
-        let (op, lin) = linearise::linearise(m, &syms, &sym_of_param, &lin_opts)
+        let (op, lins) = linearise::linearise(m, &syms, &sym_of_param, &lin_opts)
             .map_err(|x| err(format!("{name}: {x}")))?;
-        let tfs = tf::transfer_functions(&lin, syms.nv(), syms.s());
-        let state_units = m
+        let state_units: Vec<(f64, String)> = m
             .states
             .iter()
             .map(|s| {
@@ -345,14 +349,27 @@ pub fn analyse_source(source: &Arc<Source>, opts: &Options) -> Result<Report> {
                 }
             })
             .collect();
-        exps.push(Experiment {
-            name,
-            op,
-            lin,
-            tfs,
-            state_units,
-            notes: Vec::new(),
-        });
+        // One entry per side of a switching surface the experiment visits;
+        // the static balance and readings belong to the first.
+        for (k, lin) in lins.into_iter().enumerate() {
+            let mut op = op.clone();
+            if k > 0 {
+                op.static_eqs.clear();
+                op.static_readings.clear();
+            }
+            let tfs = tf::transfer_functions(&lin, syms.nv(), syms.s());
+            exps.push(Experiment {
+                name: match &lin.side {
+                    Some(side) => format!("{name} [{side}]"),
+                    None => name.clone(),
+                },
+                op,
+                lin,
+                tfs,
+                state_units: state_units.clone(),
+                notes: Vec::new(),
+            });
+        }
     }
     finish(
         m0.name.clone(),
@@ -381,7 +398,34 @@ fn coefficient_rows(e: &Experiment, multi: bool) -> Vec<(String, RatFunc)> {
             rows.push((label, c));
         }
     }
+    // A delayed output's responses are H(s) e^(-sT): T is observed as a
+    // coefficient of its own wherever the output responds at all.
+    for (o, delay) in e.lin.output_names.iter().zip(&e.lin.delays) {
+        let Some(delay) = delay else { continue };
+        if e.tfs.iter().any(|t| t.output == *o && !t.is_zero()) {
+            let label = format!("{o} delay");
+            rows.push((
+                if multi {
+                    format!("{}: {label}", e.name)
+                } else {
+                    label
+                },
+                delay.clone(),
+            ));
+        }
+    }
     rows
+}
+
+/// The static readings at rest: observed values, like the coefficients.
+fn reading_rows(exps: &[Experiment]) -> Vec<(String, RatFunc)> {
+    exps.iter()
+        .flat_map(|e| {
+            e.op.static_readings
+                .iter()
+                .map(move |(l, g)| (format!("{}: {l}", e.name), g.clone()))
+        })
+        .collect()
 }
 
 fn finish(
@@ -412,7 +456,7 @@ fn finish(
         );
     }
     // A switch on its surface makes the verdicts one-sided: say so up front.
-    for e in &exps {
+    for e in exps.iter().filter(|e| e.lin.side.is_none()) {
         for w in e.op.switches.iter().filter(|w| w.boundary) {
             notes.push(format!(
                 "{}: `{}` is on its switching surface at the operating point; the verdicts hold with it {} only",
@@ -431,11 +475,15 @@ fn finish(
                 .map(move |(l, g)| (format!("{}: {l}", e.name), g.clone()))
         })
         .collect();
-    let with_static = if constraints.is_empty() {
+    let readings = reading_rows(&exps);
+    let with_static = if constraints.is_empty() && readings.is_empty() {
         None
     } else {
+        let mut coeffs = base.coeffs.clone();
+        coeffs.extend(readings);
         let pb = Problem {
             constraints,
+            coeffs,
             ..base.clone()
         };
         match verdict::analyse(&pb, seed) {
@@ -471,6 +519,7 @@ fn finish(
         per_experiment,
         seed,
         notes,
+        practical: None,
     })
 }
 
@@ -535,6 +584,9 @@ pub fn analyse_linear(sys: &LinearSystem, seed: u64) -> Result<Report> {
             Some(v) => Some(v.iter().map(|t| parse(t)).collect::<Result<_>>()?),
             None => None,
         },
+        e: None,
+        delays: vec![None; no],
+        side: None,
     };
     let tfs = tf::transfer_functions(&lin, nv, syms.s());
     let op = Operating {
@@ -544,6 +596,7 @@ pub fn analyse_linear(sys: &LinearSystem, seed: u64) -> Result<Report> {
         start_f64: vec![0.0; n],
         switches: Vec::new(),
         static_eqs: Vec::new(),
+        static_readings: Vec::new(),
         notes: Vec::new(),
         approximated: Default::default(),
         rest_given: false,

@@ -191,7 +191,11 @@ fn analysis_blocks(r: &Report, a: &Analysis, title: &str, out: &mut Vec<Block>) 
                     format!(
                         "{} -> the rest {}",
                         k.parameters.join(", "),
-                        k.then.as_str()
+                        if k.checked {
+                            k.then.as_str()
+                        } else {
+                            "locally identifiable (global not checked: the Groebner basis exceeded its limit)"
+                        }
                     )
                 })
                 .collect(),
@@ -310,6 +314,9 @@ fn blocks(r: &Report) -> Vec<Block> {
             }
         };
         let l = &e.lin;
+        if let Some(em) = &l.e {
+            mat("E", em, &l.state_names, &l.state_names);
+        }
         mat("A", &l.a, &l.state_names, &l.state_names);
         mat("B", &l.b, &l.state_names, &l.input_names);
         mat("C", &l.c, &l.output_names, &l.state_names);
@@ -321,7 +328,7 @@ fn blocks(r: &Report) -> Vec<Block> {
                 }
             }
         }
-        b.push(Block::Text("The linearised model (nonzero entries; known values as exact rationals, shown to 6 digits):".into()));
+        b.push(Block::Text("The linearised model, E dx' = A dx + B du, dy = C dx + D du (E the identity unless shown; nonzero entries; known values as exact rationals, shown to 6 digits):".into()));
         b.push(Block::Code(code));
         b.push(Block::Text(
             "Transfer functions, normalised (monic denominator, common factors cancelled), with their coefficients as functions of the parameters and their values at the nominal parameters:".into(),
@@ -372,6 +379,17 @@ fn blocks(r: &Report) -> Vec<Block> {
                     .collect(),
             ));
         }
+        if !e.op.static_readings.is_empty() {
+            b.push(Block::Text(
+                "The measured outputs read at rest (observed with the rest state; used with the static balance):".into(),
+            ));
+            b.push(Block::Code(
+                e.op.static_readings
+                    .iter()
+                    .map(|(l, g)| format!("{l}: {}\n", r.fmt(g)))
+                    .collect(),
+            ));
+        }
     }
     let title = if r.experiments.len() > 1 {
         format!(
@@ -418,9 +436,12 @@ fn blocks(r: &Report) -> Vec<Block> {
             &mut b,
         );
     }
+    if let Some(p) = &r.practical {
+        practical_blocks(r, p, &mut b);
+    }
     b.push(Block::Heading(2, "Method".into()));
     b.push(Block::List(vec![
-        "Exact linearisation of the compiled model (symbolic derivatives of its expression DAG), known parameters as exact rationals, estimated ones as symbols; transfer functions by the Faddeev-LeVerrier recursion, cancelled by a multivariate GCD.".into(),
+        "Exact linearisation of the compiled model (symbolic derivatives of its expression DAG), known parameters as exact rationals, estimated ones as symbols; the mass matrix kept in the descriptor matrix E, never inverted; transfer functions as ratios of determinants of sE - A and its bordered forms (fraction-free elimination), cancelled by a multivariate GCD where a common factor in s exists. A pure output delay T multiplies the responses by e^(-sT) and is observed as a coefficient of its own.".into(),
         format!(
             "Local identifiability: generic rank of the Jacobian of the coefficient map, exact modulo the prime 2^61 - 1 at two random points (seed {:#x}). Global identifiability and the number of solutions: c(p) = c(p*) solved at the random point p* with a Groebner basis over the same field (denominators saturated away). A wrong verdict needs the random point to be a root of a nonzero polynomial of degree <= {} (Schwartz-Zippel): probability <= {:.1e}; the Groebner step holds outside a proper algebraic subset of points as well.",
             r.seed, r.verdicts.degree_bound, r.verdicts.failure_probability
@@ -428,6 +449,62 @@ fn blocks(r: &Report) -> Vec<Block> {
         "Sign constraints: a local parameter's minimal polynomial is computed over the rationals at a random point inside the bounds and its real roots inside the bounds are counted (Sturm).".into(),
     ]));
     b
+}
+
+/// The structural verdict beside the interval on the data.
+fn practical_blocks(r: &Report, p: &super::practical::Practical, b: &mut Vec<Block>) {
+    b.push(Block::Heading(
+        2,
+        "Structural and practical identifiability side by side".into(),
+    ));
+    b.push(Block::Text(format!(
+        "The same parameters fitted to the data ({}; RMSE {}{}): the 95 % interval from the Fisher matrix at the fit. \
+         Structural verdicts hold for ideal, noise-free data of the linearisation; the data may separate what the linearisation ties \
+         (a nonlinearity the experiments reach, such as a muscle going slack) or leave loose what it allows.",
+        p.trials.join(", "),
+        fmt_sig(p.rmse),
+        if p.converged { "" } else { ", the fit did not converge" }
+    )));
+    let structural = |name: &str| {
+        r.with_static
+            .as_ref()
+            .unwrap_or(&r.verdicts)
+            .params
+            .iter()
+            .find(|q| q.name == name)
+            .map(|q| q.verdict.as_str())
+            .unwrap_or("")
+    };
+    let rows = p
+        .params
+        .iter()
+        .map(|q| {
+            vec![
+                format!("`{}`", q.name),
+                structural(&q.name).to_string(),
+                fmt_sig(q.value),
+                format!("[{}, {}]", fmt_sig(q.ci95[0]), fmt_sig(q.ci95[1])),
+                if q.identifiable {
+                    "pinned down"
+                } else {
+                    "loose"
+                }
+                .to_string(),
+            ]
+        })
+        .collect();
+    b.push(Block::Table(
+        [
+            "parameter",
+            "structural",
+            "fitted (SI)",
+            "95 % interval",
+            "on these data",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    ));
 }
 
 fn strip_ticks(s: &str) -> String {
@@ -573,7 +650,7 @@ fn analysis_json(r: &Report, a: &Analysis) -> Value {
             "weights": c.weights,
         })).collect::<Vec<_>>(),
         "if_known": a.if_known.iter().map(|k| json!({
-            "parameters": k.parameters, "then": k.then.as_str(),
+            "parameters": k.parameters, "then": k.then.as_str(), "checked": k.checked,
         })).collect::<Vec<_>>(),
         "notes": a.notes,
     })
@@ -638,16 +715,30 @@ pub fn json(r: &Report) -> Value {
                 "outputs": e.lin.output_names,
                 "transfer_functions": e.tfs.iter().map(|t| tf_json(r, t)).collect::<Vec<_>>(),
                 "static_balance": e.op.static_eqs.iter().map(|(l, g)| json!({"what": l, "expr": r.fmt(g)})).collect::<Vec<_>>(),
+                "static_readings": e.op.static_readings.iter().map(|(l, g)| json!({"what": l, "expr": r.fmt(g)})).collect::<Vec<_>>(),
+                "side": e.lin.side,
+                "delays": e.lin.output_names.iter().zip(&e.lin.delays).filter_map(|(o, d)| d.as_ref().map(|d| json!({"output": o, "expr": r.fmt(d)}))).collect::<Vec<_>>(),
                 "notes": e.op.notes,
                 "approximated_constants": e.op.approximated.len(),
                 "verdicts_alone": alone,
             })
         })
         .collect();
+    let mut parameters = main["parameters"].clone();
+    if let Some(p) = &r.practical {
+        for q in &p.params {
+            if let Some(v) = parameters.get_mut(&q.name) {
+                v["practical"] = json!({
+                    "value": q.value, "ci95": q.ci95, "identifiable": q.identifiable, "at_bound": q.at_bound,
+                });
+            }
+        }
+    }
     json!({
         "model": r.model,
         "subject": r.subject,
-        "parameters": main["parameters"],
+        "parameters": parameters,
+        "practical": r.practical.as_ref().map(|p| json!({"trials": p.trials, "rmse": p.rmse, "converged": p.converged})),
         "rank": main["rank"],
         "combinations": main["combinations"],
         "if_known": main["if_known"],

@@ -1,10 +1,15 @@
-//! Transfer functions of a linear model, H(s) = C adj(sI - A) B / det(sI - A) + D,
-//! and initial-condition responses C adj(sI - A) x0 / det(sI - A), exact:
-//! adj and det by the Faddeev-LeVerrier recursion over the rational
-//! functions of the parameters, then common factors of numerator and
-//! denominator cancelled by a multivariate GCD in (parameters, s), the
-//! denominator made monic in s.
+//! Transfer functions of a linear model in descriptor form E x' = A x + B u,
+//! H(s) = C (sE - A)^-1 B + D, and initial-condition responses
+//! C (sE - A)^-1 E x0, exact: with P = sE - A, C P^-1 b = -det[P b; C 0] / det P
+//! (a bordered determinant), both determinants of polynomial matrices by
+//! fraction-free (Bareiss) elimination, so that neither E nor P is ever
+//! inverted over the rational functions. Common factors of numerator and
+//! denominator in s are then cancelled by a multivariate GCD in
+//! (parameters, s), which is only computed when the numerator and
+//! denominator, evaluated modulo a prime at a random parameter point, share
+//! a factor in s; the denominator is made monic in s.
 
+use super::field::{Fp, Rng, poly_mod};
 use super::linearise::Linear;
 use super::poly::{Poly, Q, RatFunc};
 
@@ -144,14 +149,23 @@ fn normalise(
     // Clear the parameter denominators: N/D with N, D polynomials.
     let np = num.num.mul(&den.den);
     let dp = num.den.mul(&den.num);
-    let g = super::poly::gcd(&np, &dp);
-    let cancelled = if g.degree_in(s) > 0 {
-        let c = g.content_in(s);
-        g.div_exact(&c).map(|p| p.monic())
+    // A factor without s needs no GCD: each coefficient over the leading
+    // one is reduced on its own below.
+    let (h, cancelled) = if np.is_zero() || !may_share_s_factor(&np, &dp, s) {
+        (RatFunc { num: np, den: dp }, None)
     } else {
-        None
+        let g = super::poly::gcd(&np, &dp);
+        let cancelled = if g.degree_in(s) > 0 {
+            let c = g.content_in(s);
+            g.div_exact(&c).map(|p| p.monic())
+        } else {
+            None
+        };
+        (
+            RatFunc::new(np, dp).unwrap_or_else(|| RatFunc::zero(nv)),
+            cancelled,
+        )
     };
-    let h = RatFunc::new(np, dp).unwrap_or_else(|| RatFunc::zero(nv));
     if h.is_zero() {
         return Tf {
             input,
@@ -188,9 +202,202 @@ fn normalise(
     }
 }
 
+/// Whether a and b can have a common factor of positive degree in s: their
+/// GCD at a random point of the other variables (mod 2^61 - 1) bounds the
+/// true one's degree in s from above when the leading coefficients in s do
+/// not vanish there, so "no" is exact; "yes" (or a vanishing leading
+/// coefficient) sends the pair to the full GCD.
+fn may_share_s_factor(a: &Poly, b: &Poly, s: usize) -> bool {
+    if a.degree_in(s) == 0 || b.degree_in(s) == 0 {
+        return false;
+    }
+    let mut rng = Rng::new(0x7466_5f67_6364 ^ a.terms().len() as u64);
+    let x: Vec<Fp> = (0..a.nvars()).map(|_| rng.fp()).collect();
+    let at =
+        |p: &Poly| -> Option<Vec<Fp>> { p.coeffs_in(s).iter().map(|c| poly_mod(c, &x)).collect() };
+    let (Some(ua), Some(ub)) = (at(a), at(b)) else {
+        return true;
+    };
+    if ua.last().is_none_or(|c| c.is_zero()) || ub.last().is_none_or(|c| c.is_zero()) {
+        return true;
+    }
+    let g = super::verdict::uni_gcd(&ua, &ub);
+    g.len() > 1
+}
+
+/// The determinant of a square polynomial matrix by Bareiss's fraction-free
+/// elimination: every division is exact (None if one is not, which the
+/// algorithm rules out). Pivots with the fewest terms keep the minors small.
+pub fn det(mut m: Vec<Vec<Poly>>, nv: usize) -> Option<Poly> {
+    let n = m.len();
+    let mut negate = false;
+    let mut prev = Poly::one(nv);
+    for k in 0..n {
+        let Some(p) = (k..n)
+            .filter(|&r| !m[r][k].is_zero())
+            .min_by_key(|&r| m[r][k].terms().len())
+        else {
+            return Some(Poly::zero(nv));
+        };
+        if p != k {
+            m.swap(p, k);
+            negate = !negate;
+        }
+        for i in k + 1..n {
+            for j in k + 1..n {
+                let v = m[i][j].mul(&m[k][k]).sub(&m[i][k].mul(&m[k][j]));
+                m[i][j] = if prev.is_one() {
+                    v
+                } else {
+                    v.div_exact(&prev)?
+                };
+            }
+            m[i][k] = Poly::zero(nv);
+        }
+        prev = m[k][k].clone();
+    }
+    let d = if n == 0 {
+        Poly::one(nv)
+    } else {
+        m[n - 1][n - 1].clone()
+    };
+    Some(if negate { d.neg() } else { d })
+}
+
+fn lcm(a: &Poly, b: &Poly) -> Poly {
+    if a.is_constant() {
+        return b.clone();
+    }
+    if b.is_constant() {
+        return a.clone();
+    }
+    let g = super::poly::gcd(a, b);
+    a.mul(b).div_exact(&g).unwrap_or_else(|| a.mul(b))
+}
+
+/// Each row times the lcm of the denominators in it: a polynomial row.
+fn clear_row(row: &[RatFunc], nv: usize) -> Vec<Poly> {
+    let mut l = Poly::one(nv);
+    for v in row {
+        l = lcm(&l, &v.den);
+    }
+    row.iter()
+        .map(|v| {
+            v.num
+                .mul(&l)
+                .div_exact(&v.den)
+                .unwrap_or_else(|| Poly::zero(nv))
+        })
+        .collect()
+}
+
 /// Every input-to-output transfer function and, when the start differs
 /// from the operating point, every output's initial-condition response.
 pub fn transfer_functions(lin: &Linear, nv: usize, s: usize) -> Vec<Tf> {
+    descriptor_responses(lin, nv, s).unwrap_or_else(|| faddeev_responses(lin, nv, s))
+}
+
+/// The responses from determinants of P = sE - A (see the module doc).
+fn descriptor_responses(lin: &Linear, nv: usize, s: usize) -> Option<Vec<Tf>> {
+    let n = lin.a.len();
+    let e = lin.e.clone().unwrap_or_else(|| identity(n, nv));
+    let sv = RatFunc::var(nv, s);
+    // Columns driven: B's, then E x0.
+    let mut cols: Vec<(Option<String>, Vec<RatFunc>)> = lin
+        .input_names
+        .iter()
+        .enumerate()
+        .map(|(j, u)| {
+            (
+                Some(u.clone()),
+                lin.b.iter().map(|r| r[j].clone()).collect(),
+            )
+        })
+        .collect();
+    if let Some(x0) = &lin.x0 {
+        let ex0 = (0..n)
+            .map(|i| {
+                (0..n).fold(RatFunc::zero(nv), |acc, j| {
+                    if e[i][j].is_zero() || x0[j].is_zero() {
+                        acc
+                    } else {
+                        acc.add(&e[i][j].mul(&x0[j]))
+                    }
+                })
+            })
+            .collect();
+        cols.push((None, ex0));
+    }
+    // [P | cols], each row cleared of its denominators by one multiplier,
+    // which det P and every bordered determinant share.
+    let rows: Vec<Vec<Poly>> = (0..n)
+        .map(|i| {
+            let mut row: Vec<RatFunc> =
+                (0..n).map(|j| sv.mul(&e[i][j]).sub(&lin.a[i][j])).collect();
+            row.extend(cols.iter().map(|(_, c)| c[i].clone()));
+            clear_row(&row, nv)
+        })
+        .collect();
+    let p: Vec<Vec<Poly>> = rows.iter().map(|r| r[..n].to_vec()).collect();
+    let det_p = det(p.clone(), nv)?;
+    let mut out = Vec::new();
+    for (o, oname) in lin.output_names.iter().enumerate() {
+        let mut crow = lin.c[o].clone();
+        crow.extend(lin.d[o].iter().cloned());
+        let cp = clear_row(&crow, nv);
+        let lc = {
+            let mut l = Poly::one(nv);
+            for v in &crow {
+                l = lcm(&l, &v.den);
+            }
+            l
+        };
+        let den = RatFunc::from_poly(lc.mul(&det_p));
+        for (j, (input, _)) in cols.iter().enumerate() {
+            let mut m: Vec<Vec<Poly>> = rows
+                .iter()
+                .zip(&p)
+                .map(|(r, pr)| {
+                    let mut v = pr.clone();
+                    v.push(r[n + j].clone());
+                    v
+                })
+                .collect();
+            let mut last = cp[..n].to_vec();
+            last.push(Poly::zero(nv));
+            m.push(last);
+            let bordered = det(m, nv)?;
+            // H = D - det[P b; C 0] / (lc det P), D = cp[n + j] / lc.
+            let mut num = RatFunc::from_poly(bordered.neg());
+            if let Some(dj) = cp.get(n + j).filter(|_| input.is_some())
+                && !dj.is_zero()
+            {
+                num = num.add(&RatFunc::from_poly(dj.mul(&det_p)));
+            }
+            out.push(normalise(
+                input.clone(),
+                oname.clone(),
+                num,
+                den.clone(),
+                s,
+                n,
+            ));
+        }
+    }
+    Some(out)
+}
+
+/// The responses by the Faddeev-LeVerrier recursion on E^-1 A (the
+/// fallback should a Bareiss division fail).
+fn faddeev_responses(lin: &Linear, nv: usize, s: usize) -> Vec<Tf> {
+    let std;
+    let lin = match &lin.e {
+        Some(e) => {
+            std = standard_form(lin, e);
+            &std
+        }
+        None => lin,
+    };
     let n = lin.a.len();
     let (ms, a) = faddeev(&lin.a, nv);
     // det(sI - A) coefficients from s^0 up.
@@ -243,6 +450,54 @@ pub fn transfer_functions(lin: &Linear, nv: usize, s: usize) -> Vec<Tf> {
     out
 }
 
+/// E^-1 A, E^-1 B, x0 unchanged (Gauss-Jordan over rational functions).
+fn standard_form(lin: &Linear, e: &[Vec<RatFunc>]) -> Linear {
+    let Some(inv) = invert(e) else {
+        return lin.clone();
+    };
+    let mut out = lin.clone();
+    out.a = mat_mul(&inv, &lin.a);
+    out.b = if lin.b.first().is_some_and(|r| !r.is_empty()) {
+        mat_mul(&inv, &lin.b)
+    } else {
+        lin.b.clone()
+    };
+    out.e = None;
+    out
+}
+
+/// Inverse of a small matrix of rational functions (Gauss-Jordan).
+pub fn invert(m: &[Vec<RatFunc>]) -> Option<Vec<Vec<RatFunc>>> {
+    let n = m.len();
+    if n == 0 {
+        return Some(Vec::new());
+    }
+    let nv = m[0][0].nvars();
+    let mut a: Vec<Vec<RatFunc>> = m.to_vec();
+    let mut inv = identity(n, nv);
+    for col in 0..n {
+        let p = (col..n).find(|&r| !a[r][col].is_zero())?;
+        a.swap(col, p);
+        inv.swap(col, p);
+        let piv = a[col][col].inv()?;
+        for j in 0..n {
+            a[col][j] = a[col][j].mul(&piv);
+            inv[col][j] = inv[col][j].mul(&piv);
+        }
+        for r in 0..n {
+            if r == col || a[r][col].is_zero() {
+                continue;
+            }
+            let f = a[r][col].clone();
+            for j in 0..n {
+                a[r][j] = a[r][j].sub(&f.mul(&a[col][j]));
+                inv[r][j] = inv[r][j].sub(&f.mul(&inv[col][j]));
+            }
+        }
+    }
+    Some(inv)
+}
+
 /// The characteristic polynomial's coefficients (for tests).
 pub fn characteristic(a: &[Vec<RatFunc>], nv: usize) -> Vec<RatFunc> {
     let (_, c) = faddeev(a, nv);
@@ -283,8 +538,30 @@ mod tests {
             c: vec![vec![rf("1", &names), z(), z()]],
             d: vec![vec![z()]],
             x0: None,
+            e: None,
+            delays: vec![None],
+            side: None,
         };
+        // The same system in descriptor form, m x'' = -k x - b x' + u: the
+        // same transfer function without inverting E.
+        let desc = Linear {
+            e: Some(vec![
+                vec![rf("1", &names), z(), z()],
+                vec![z(), rf("m", &names), z()],
+                vec![z(), z(), rf("1", &names)],
+            ]),
+            a: vec![
+                vec![z(), rf("1", &names), z()],
+                vec![rf("-k", &names), rf("-b", &names), z()],
+                vec![z(), z(), rf("-q", &names)],
+            ],
+            b: vec![vec![z()], vec![rf("1", &names)], vec![rf("1", &names)]],
+            ..lin.clone()
+        };
+        let d = &transfer_functions(&desc, nv, 4)[0];
         let tfs = transfer_functions(&lin, nv, 4);
+        assert_eq!(d.num, tfs[0].num);
+        assert_eq!(d.den, tfs[0].den);
         assert_eq!(tfs.len(), 1);
         let t = &tfs[0];
         let n = Names(&names);

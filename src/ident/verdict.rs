@@ -90,8 +90,13 @@ pub struct Combination {
 #[derive(Clone, Debug, Serialize)]
 pub struct IfKnown {
     pub parameters: Vec<String>,
-    /// The verdict of every other parameter once these are known.
+    /// The verdict of every other parameter once these are known: at least
+    /// local (the rank is full without them); `global` or `local` only when
+    /// checked with a Groebner basis.
     pub then: Verdict,
+    /// Whether `then` was checked (the Groebner basis completed within its
+    /// limit); unchecked sets are locally identifiable, the count unknown.
+    pub checked: bool,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -206,6 +211,8 @@ fn prep(pb: &Problem) -> Result<Prep, String> {
     let mut solve_for: Vec<(usize, usize)> = Vec::new();
     let mut taken: Vec<usize> = Vec::new();
     for (l, g) in &pb.constraints {
+        // g = 0 where its denominator is not: its numerator is the equation.
+        let g = &RatFunc::from_poly(g.num.clone());
         if g.is_zero() {
             continue;
         }
@@ -375,7 +382,7 @@ impl Prep {
 const MAX_PAIRS: usize = 20_000;
 const MAX_MIN_POLY: usize = 32;
 
-fn uni_gcd<F: super::field::Field>(a: &[F], b: &[F]) -> Vec<F> {
+pub(crate) fn uni_gcd<F: super::field::Field>(a: &[F], b: &[F]) -> Vec<F> {
     let trim = |v: &mut Vec<F>| {
         while v.last().is_some_and(|c| c.is_zero()) {
             v.pop();
@@ -883,20 +890,16 @@ pub fn analyse_with(pb: &Problem, seed: u64, full: bool) -> Result<Analysis, Str
         let cand: Vec<usize> = (0..np).filter(|&i| !local[i]).collect();
         match combinations_of(&cand, deficiency, 3000) {
             Some(sets) => {
-                let mut checked = 0;
                 for set in sets {
                     if rank_without(&jac, &set) != np - deficiency {
                         continue;
                     }
-                    checked += 1;
-                    let then = if checked > 24 {
-                        Verdict::Local
-                    } else {
-                        global_given(&prep, &x, &set).unwrap_or(Verdict::Local)
-                    };
+                    // Every listed set is checked: a label is never guessed.
+                    let checked = global_given(&prep, &x, &set);
                     if_known.push(IfKnown {
                         parameters: set.iter().map(|&i| pb.names[i].clone()).collect(),
-                        then,
+                        then: checked.unwrap_or(Verdict::Local),
+                        checked: checked.is_some(),
                     });
                     if if_known.len() >= 60 {
                         notes.push("more sets of parameters to measure exist than are listed".into());
@@ -940,11 +943,14 @@ pub fn analyse_with(pb: &Problem, seed: u64, full: bool) -> Result<Analysis, Str
 /// The verdict of all other parameters when those in `known` are fixed at
 /// their values in the random point.
 fn global_given(prep: &Prep, x: &[Fp], known: &[usize]) -> Option<Verdict> {
-    let mut eqs = prep.system(x, 0)?;
-    let nvars = prep.np + 1;
-    for &k in known {
-        eqs.push(GPoly::var(nvars, k).add(&GPoly::constant(nvars, x[k].neg())));
-    }
+    // The known values substituted rather than added as equations: the
+    // basis is then over the other variables only.
+    let eqs: Vec<GPoly<Fp>> = prep
+        .system(x, 0)?
+        .iter()
+        .map(|e| substitute(e, x, known))
+        .filter(|e| !e.is_zero())
+        .collect();
     let g = groebner(&eqs, MAX_PAIRS).ok()?;
     if is_unit(&g) {
         return None;
@@ -957,10 +963,31 @@ fn global_given(prep: &Prep, x: &[Fp], known: &[usize]) -> Option<Verdict> {
         match min_poly(&g, i, MAX_MIN_POLY) {
             Some(mp) if distinct_roots(&mp) <= 1 => {}
             Some(_) => worst = Verdict::Local,
-            None => return Some(Verdict::Unidentifiable),
+            // Past the degree limit: not checked.
+            None => return None,
         }
     }
     Some(worst)
+}
+
+/// e with the variables in `known` replaced by their values in x.
+fn substitute(e: &GPoly<Fp>, x: &[Fp], known: &[usize]) -> GPoly<Fp> {
+    let terms = e
+        .terms
+        .iter()
+        .map(|(m, c)| {
+            let mut m = m.clone();
+            let mut c = *c;
+            for &k in known {
+                if m[k] > 0 {
+                    c = c.mul(&x[k].pow(u64::from(m[k])));
+                    m[k] = 0;
+                }
+            }
+            (m, c)
+        })
+        .collect();
+    GPoly::from_terms(e.n, terms)
 }
 
 /// Is phi (a rational function of the parameters) unique given the data?

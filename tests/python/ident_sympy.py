@@ -227,6 +227,170 @@ def elbow(names):
     return out
 
 
+# ---------------------------------------------------------------------------
+# The cases of tests/data/ident (each derived from its element laws here).
+
+G = sp.Rational(981, 100)
+
+
+def release_coefficients(A, C, x0, E=None):
+    """Initial-condition response coefficients of E x' = A x, y = C x."""
+    if E is None:
+        return tf_coefficients(A, None, C, x0=x0)
+    n = A.shape[0]
+    P = s * E - A
+    out = []
+    b = E * x0
+    for i in range(C.shape[0]):
+        h = (C[i, :] * P.LUsolve(b))[0, 0]
+        out.extend(normalised(h))
+    return out
+
+
+def read_rest(value, angle=True):
+    """An observed rest: 0.01 deg (or 0.01 mm), as msk reads it."""
+    if angle:
+        deg = round(float(value) * 180 / float(sp.pi), 2)
+        return sp.pi * sp.Rational(str(deg)) / 180
+    return sp.Rational(str(round(float(value), 5)))
+
+
+def six_extensors():
+    """m x'' = m g - sum k_i (x - x0) - sum b_i x' (all taut), released
+    from 0.12 m about the rest; and each set of ten measured."""
+    ks = sp.symbols("k1:7")
+    bs = sp.symbols("b1:7")
+    m, x0 = sp.Integer(1), sp.Rational(5, 100)
+    nominal_k = [200, 210, 220, 230, 240, 250]
+    xr = read_rest(x0 + m * G / sum(nominal_k), angle=False)
+    A = sp.Matrix([[0, 1], [-sum(ks) / m, -sum(bs) / m]])
+    C = sp.Matrix([[1, 0]])
+    coeffs = release_coefficients(A, C, sp.Matrix([sp.Rational(12, 100) - xr, 0]))
+    params = list(ks) + list(bs)
+    out = {"verdicts": verdicts(coeffs, params)}
+    rng = random.Random(5)
+    sets = {}
+    for kk in ks:
+        for bb in bs:
+            known = [p for p in params if p not in (kk, bb)]
+            point = {p: sp.Rational(rng.randint(2, 97), rng.randint(1, 9)) for p in known}
+            v = verdicts([sp.cancel(c.subs(point)) for c in coeffs], [kk, bb])
+            sets[",".join(sorted(str(p) for p in known))] = sorted(set(v.values()))
+    out["if_known"] = sets
+    return out
+
+
+def kink(sides):
+    """I theta'' = -m g l sin(theta) - c theta' - k theta [theta > 0]: the
+    rest theta = 0 on the limit's surface. Each side visited contributes
+    its own response (the limit side from the start, the other from a
+    state on the surface with a velocity)."""
+    k, c = sp.symbols("k c")
+    I, mgl = sp.Rational(5, 100), sp.Rational(5, 10) * G * sp.Rational(3, 10)
+    C = sp.Matrix([[1, 0]])
+    coeffs = []
+    if "on" in sides:
+        A = sp.Matrix([[0, 1], [-(mgl + k) / I, -c / I]])
+        coeffs += release_coefficients(A, C, sp.Matrix([sp.Rational(3, 10), 0]))
+    if "off" in sides:
+        A = sp.Matrix([[0, 1], [-mgl / I, -c / I]])
+        coeffs += release_coefficients(A, C, sp.Matrix([0, -1]))
+    return verdicts(coeffs, [k, c])
+
+
+def sensor(static):
+    """I theta'' = -m g l sin(theta) - c theta'; theta_m(t) = theta(t - T) +
+    off. The release response times e^(-sT): T is a coefficient of its own;
+    the reading at rest (theta = 0) is off."""
+    I, c, T, off = sp.symbols("I c T off")
+    mgl = sp.Rational(5, 10) * G * sp.Rational(3, 10)
+    A = sp.Matrix([[0, 1], [-mgl / I, -c / I]])
+    coeffs = release_coefficients(A, sp.Matrix([[1, 0]]), sp.Matrix([sp.Rational(3, 10), 0]))
+    coeffs.append(T)
+    if static:
+        coeffs.append(0 + off)
+    return verdicts(coeffs, [I, c, T, off])
+
+
+def rest_formula(static):
+    """m x'' = m g - k (x - x0) - b x' at rest, nothing exciting it; the
+    observed rest 0.3981 m gives k (x_r - x0) = m g."""
+    k, b = sp.symbols("k b")
+    m, x0, xr = 2, sp.Rational(3, 10), sp.Rational(3981, 10000)
+    coeffs = []
+    if static:
+        # The balance solved for the stiffness: an observed value.
+        coeffs.append(k * (xr - x0) - m * G)
+    return verdicts(coeffs, [k, b], point={k: m * G / (xr - x0), b: 7})
+
+
+def wrap():
+    """I theta'' = -m g d sin(theta) + r k (sqrt(D^2 - r^2) + r (pi - theta)
+    - x0) - c theta', released from 100 deg about the rest (nsolve at the
+    nominal values, read to 0.01 deg). The static balance has the square
+    root in it and is not used."""
+    r, k, c, th = sp.symbols("r k c theta")
+    m, d, I, D, x0 = 1, sp.Rational(15, 100), sp.Rational(5, 100), sp.Rational(2, 10), sp.Rational(17, 100)
+    tau = -m * G * d * sp.sin(th) + r * k * (sp.sqrt(D**2 - r**2) + r * (sp.pi - th) - x0)
+    nominal = {r: sp.Rational(3, 100), k: 470}
+    rest = sp.nsolve(tau.subs(nominal), th, 1.0)
+    thr = read_rest(rest)
+    K = to_rational(-sp.diff(-m * G * d * sp.sin(th), th).subs(th, thr)) + r**2 * k
+    A = sp.Matrix([[0, 1], [-K / I, -c / I]])
+    x0v = sp.Matrix([to_rational(sp.pi * 100 / 180 - thr), 0])
+    coeffs = release_coefficients(A, sp.Matrix([[1, 0]]), x0v)
+    return verdicts(coeffs, [r, k, c])
+
+
+def chain3(unknown):
+    """Three links hanging from a pivot (relative angles q1..q3), torque
+    on the top joint: M(0) q'' + C q' + K q = e1 tau from the Lagrangian,
+    in descriptor form (M never inverted): Y = (s^2 M + s C + K)^-1 e1 U."""
+    names = ["m1", "m2", "m3", "a1", "a2", "a3", "I1", "I2", "I3", "c1", "c2", "c3"]
+    nominal = dict(m1=sp.Rational(12, 10), m2=sp.Rational(9, 10), m3=sp.Rational(5, 10),
+                   a1=sp.Rational(15, 100), a2=sp.Rational(12, 100), a3=sp.Rational(1, 10),
+                   I1=sp.Rational(1, 100), I2=sp.Rational(5, 1000), I3=sp.Rational(2, 1000),
+                   c1=sp.Rational(5, 100), c2=sp.Rational(4, 100), c3=sp.Rational(3, 100))
+    sym = {n: (sp.Symbol(n) if n in unknown else nominal[n]) for n in names}
+    L1, L2 = sp.Rational(3, 10), sp.Rational(25, 100)
+    q = sp.symbols("q1:4")
+    qd = sp.symbols("w1:4")
+    phi = [q[0], q[0] + q[1], q[0] + q[1] + q[2]]
+    joints = [(0, 0), None, None]
+    T = 0
+    V = 0
+    jx, jy = sp.Integer(0), sp.Integer(0)
+    for i in range(3):
+        m, a, I = sym[f"m{i+1}"], sym[f"a{i+1}"], sym[f"I{i+1}"]
+        cx, cy = jx + a * sp.sin(phi[i]), jy - a * sp.cos(phi[i])
+        w = sum(qd[: i + 1])
+        vx = sum(sp.diff(cx, q[j]) * qd[j] for j in range(3))
+        vy = sum(sp.diff(cy, q[j]) * qd[j] for j in range(3))
+        T += m * (vx**2 + vy**2) / 2 + I * w**2 / 2
+        V += m * G * cy
+        if i < 2:
+            Lk = [L1, L2][i]
+            jx, jy = jx + Lk * sp.sin(phi[i]), jy - Lk * sp.cos(phi[i])
+    at0 = {**{x: 0 for x in q}, **{x: 0 for x in qd}}
+    M = sp.Matrix(3, 3, lambda i, j: sp.diff(T, qd[i], qd[j]).subs(at0))
+    K = sp.Matrix(3, 3, lambda i, j: sp.diff(V, q[i], q[j]).subs(at0))
+    Cd = sp.diag(sym["c1"], sym["c2"], sym["c3"])
+    P = (s**2 * M + s * Cd + K).applyfunc(sp.expand)
+    detP = sp.expand(P.det(method="berkowitz"))
+    adj = P.adjugate(method="berkowitz")
+    coeffs = []
+    for i in range(3):
+        coeffs.extend(normalised(adj[i, 0] / detP))
+    return verdicts(coeffs, [sp.Symbol(n) for n in names if n in unknown])
+
+
+CHAIN_UNKNOWNS = {
+    6: ["I1", "I2", "I3", "c1", "c2", "c3"],
+    9: ["m1", "m2", "m3", "I1", "I2", "I3", "c1", "c2", "c3"],
+    12: ["m1", "m2", "m3", "a1", "a2", "a3", "I1", "I2", "I3", "c1", "c2", "c3"],
+}
+
+
 def main():
     timing = "--time" in sys.argv
     results = {}
@@ -246,6 +410,24 @@ def main():
     run("first_order", first_order)
     run("elbow_exp3", lambda: elbow(["exp3"]))
     run("elbow_exp2_exp3", lambda: elbow(["exp2", "exp3"]))
+    if "--chain" in sys.argv:
+        # Only the chain with this many unknowns (for the benchmark).
+        k = int(sys.argv[sys.argv.index("--chain") + 1])
+        results.clear()
+        times.clear()
+        run(f"chain3_{k}", lambda: chain3(CHAIN_UNKNOWNS[k]))
+        results["seconds"] = times
+        print(json.dumps(results))
+        return
+    run("six_extensors", six_extensors)
+    run("kink_both_sides", lambda: kink({"on", "off"}))
+    run("kink_slack_side_alone", lambda: kink({"off"}))
+    run("sensor", lambda: sensor(False))
+    run("sensor_with_static", lambda: sensor(True))
+    run("rest_formula", lambda: rest_formula(False))
+    run("rest_formula_with_static", lambda: rest_formula(True))
+    run("wrap", wrap)
+    run("chain3_6", lambda: chain3(CHAIN_UNKNOWNS[6]))
     if timing:
         results["seconds"] = times
     print(json.dumps(results))
