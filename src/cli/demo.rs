@@ -116,37 +116,17 @@ const STEPS: &[(&str, &str, StepFn)] = &[
     ),
 ];
 
-/// The bundled elbow model: beside the crate's sources, else in `./models`.
-fn find_model() -> Result<PathBuf> {
-    let candidates = [
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/elbow.msk"),
-        PathBuf::from("models/elbow.msk"),
-    ];
-    candidates
-        .iter()
-        .find(|p| p.is_file())
-        .cloned()
-        .ok_or_else(|| {
-            Error::msg(format!(
-                "demo: the bundled model is not at {} nor at {}",
-                candidates[0].display(),
-                candidates[1].display()
-            ))
-            .with_help("run `msk demo` from the msk repository, which has models/elbow.msk")
-        })
-}
-
 fn create_dir(p: &Path) -> Result<()> {
     std::fs::create_dir_all(p)
         .map_err(|e| Error::msg(format!("{}: cannot create folder: {e}", p.display())))
 }
 
 pub fn run(out: &Path) -> Result<()> {
-    let model_path = find_model()?;
+    create_dir(out)?;
+    let model_path = super::demo_files::write(&out.join("inputs"))?;
     let text = std::fs::read_to_string(&model_path)
         .map_err(|e| Error::msg(format!("{}: cannot read: {e}", model_path.display())))?;
-    let source = Source::new("models/elbow.msk", text);
-    create_dir(out)?;
+    let source = Source::new(super::demo_files::MODEL, text);
     create_dir(&out.join("sim"))?;
     create_dir(&out.join("plots"))?;
     let mut cx = Ctx {

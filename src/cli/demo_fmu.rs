@@ -13,20 +13,21 @@ use std::time::Instant;
 /// The trial the FMU is built for.
 const TRIAL: &str = "exp3";
 
-/// A Python interpreter that can import fmpy: $MSK_PYTHON, else the repo's
-/// venv (.ci/setup makes it).
+/// A Python interpreter that can import fmpy: $MSK_PYTHON, else `.venv`
+/// of the working folder (.ci/setup makes it in the repository), else
+/// `python3` on the PATH.
 fn python_with_fmpy() -> Option<PathBuf> {
     let candidates = [
         std::env::var_os("MSK_PYTHON").map(PathBuf::from),
-        Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")),
+        Some(PathBuf::from(".venv/bin/python")),
+        Some(PathBuf::from("python3")),
     ];
     candidates.into_iter().flatten().find(|p| {
-        p.is_file()
-            && Command::new(p)
-                .args(["-c", "import fmpy"])
-                .output()
-                .map(|o| o.status.success())
-                .unwrap_or(false)
+        Command::new(p)
+            .args(["-c", "import fmpy"])
+            .output()
+            .map(|o| o.status.success())
+            .unwrap_or(false)
     })
 }
 
@@ -62,18 +63,18 @@ pub fn fmu_step(cx: &mut Ctx) -> Result<Outcome> {
     } else {
         0.005
     };
-    let runtime = package::find_or_build_runtime()?;
     let path = cx.out.join(format!("elbow_{TRIAL}.fmu"));
-    let built = package::build(&trial.compiled.model, &runtime, &path)?;
+    let built = package::build_with(&trial.compiled.model, &package::load_runtime()?, &path)?;
     let mut section = Section::new("");
     section.text(format!(
         "`msk build models/elbow.msk --experiment {TRIAL}` wrote `{}`: an FMI 2.0 Co-Simulation FMU \
-         with {} variables, GUID {}, its binary the prebuilt runtime (no C compiler involved). Run on the \
+         of {} with {} variables, GUID {}, its binary the prebuilt runtime (no C compiler involved). Run on the \
          simulation's {:.0} ms grid for {t_end} s, it is compared below with the simulation of the previous \
          step (one integration, no communication points).",
         path.file_name()
             .map(|f| f.to_string_lossy().to_string())
             .unwrap_or_default(),
+        package::human_size(built.bytes),
         built.n_variables,
         built.guid,
         dt * 1e3

@@ -349,9 +349,7 @@ fn show_progress(a: &FitArgs) -> bool {
 }
 
 fn read_source(p: &Path) -> Result<Arc<Source>> {
-    let text = std::fs::read_to_string(p)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", p.display())))?;
-    Ok(Source::new(p.display().to_string(), text))
+    super::inproc::read_model(p)
 }
 
 /// Measured vs simulated and the residual, one pair of panels per trial.

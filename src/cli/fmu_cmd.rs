@@ -45,14 +45,14 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         sets: vec![],
     };
     let c = super::compile_file(&a.model.file, &opts)?;
-    let runtime = package::find_or_build_runtime()?;
-    let built = package::build(&c.model, &runtime, &a.out)?;
+    let built = package::build_with(&c.model, &package::load_runtime()?, &a.out)?;
     for w in &built.warnings {
         eprintln!("warning: {w}");
     }
     eprintln!(
-        "wrote {} (model identifier {}, {} variables, GUID {})",
+        "wrote {} ({}; model identifier {}, {} variables, GUID {})",
         a.out.display(),
+        package::human_size(built.bytes),
         built.model_identifier,
         built.n_variables,
         built.guid

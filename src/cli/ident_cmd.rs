@@ -47,7 +47,7 @@ pub fn run(a: &IdentArgs) -> Result<()> {
         sets: a.sets.clone(),
         seed: a.seed.unwrap_or(ident::DEFAULT_SEED),
     };
-    let report = ident::analyse_path(&a.model.file, &opts)?;
+    let report = ident::analyse_source(&super::inproc::read_model(&a.model.file)?, &opts)?;
     if a.json {
         let s =
             serde_json::to_string(&report.json()).map_err(|e| Error::msg(format!("JSON: {e}")))?;

@@ -1,6 +1,7 @@
 //! The `msk` command line (contracts in design.md).
 
 mod demo;
+mod demo_files;
 mod demo_fit;
 mod demo_fmu;
 mod demo_ident;
@@ -8,6 +9,7 @@ mod demo_mvc;
 mod fit_cmd;
 mod fmu_cmd;
 mod ident_cmd;
+pub mod inproc;
 mod mvc_cmd;
 
 use crate::compile::{self, Compiled, Options};
@@ -39,6 +41,42 @@ pub struct ModelArgs {
     pub subject: Option<String>,
 }
 
+/// `msk simulate`'s arguments.
+#[derive(Args, Debug, Clone)]
+pub struct SimulateArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[arg(long)]
+    pub experiment: Option<String>,
+    /// Override a parameter or start state: NAME=VALUE with a unit (theta=45deg).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub sets: Vec<String>,
+    /// End time (default: the experiment's duration, else 10 s).
+    #[arg(long = "t-end")]
+    pub t_end: Option<String>,
+    /// Output interval (default 5 ms, the thesis's 200 Hz).
+    #[arg(long)]
+    pub dt: Option<String>,
+    /// Relative tolerance of Dopri5.
+    #[arg(long, default_value_t = 1e-8)]
+    pub rtol: f64,
+    /// Absolute tolerance of Dopri5 (default rtol/100).
+    #[arg(long)]
+    pub atol: Option<f64>,
+    /// Integrator: dopri5 (adaptive) or rk4 (fixed step).
+    #[arg(long, default_value = "dopri5")]
+    pub method: String,
+    /// Step of rk4.
+    #[arg(long, default_value = "1ms")]
+    pub step: String,
+    /// Columns to write (default: the model's outputs).
+    #[arg(long, value_delimiter = ',')]
+    pub outputs: Vec<String>,
+    /// Output file (default: standard output).
+    #[arg(short = 'o', long = "output")]
+    pub out: Option<PathBuf>,
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Check a model: names, units, physical sanity (every subject and experiment unless --subject is given).
@@ -54,39 +92,7 @@ pub enum Command {
         json: bool,
     },
     /// Simulate and write a CSV of the outputs (time first, SI units).
-    Simulate {
-        #[command(flatten)]
-        model: ModelArgs,
-        #[arg(long)]
-        experiment: Option<String>,
-        /// Override a parameter or start state: NAME=VALUE with a unit (theta=45deg).
-        #[arg(long = "set", value_name = "NAME=VALUE")]
-        sets: Vec<String>,
-        /// End time (default: the experiment's duration, else 10 s).
-        #[arg(long = "t-end")]
-        t_end: Option<String>,
-        /// Output interval (default 5 ms, the thesis's 200 Hz).
-        #[arg(long)]
-        dt: Option<String>,
-        /// Relative tolerance of Dopri5.
-        #[arg(long, default_value_t = 1e-8)]
-        rtol: f64,
-        /// Absolute tolerance of Dopri5 (default rtol/100).
-        #[arg(long)]
-        atol: Option<f64>,
-        /// Integrator: dopri5 (adaptive) or rk4 (fixed step).
-        #[arg(long, default_value = "dopri5")]
-        method: String,
-        /// Step of rk4.
-        #[arg(long, default_value = "1ms")]
-        step: String,
-        /// Columns to write (default: the model's outputs).
-        #[arg(long, value_delimiter = ',')]
-        outputs: Vec<String>,
-        /// Output file (default: standard output).
-        #[arg(short = 'o', long = "output")]
-        out: Option<PathBuf>,
-    },
+    Simulate(SimulateArgs),
     /// Export an FMI 2.0 Co-Simulation FMU.
     Build(fmu_cmd::BuildArgs),
     /// Run an FMI 2.0 Co-Simulation FMU and write a CSV of its outputs.
@@ -117,68 +123,7 @@ pub fn run(cli: Cli) -> Result<()> {
             experiment,
             json,
         } => ode(&model, experiment, json),
-        Command::Simulate {
-            model,
-            experiment,
-            sets,
-            t_end,
-            dt,
-            rtol,
-            atol,
-            method,
-            step,
-            outputs,
-            out,
-        } => {
-            let opts = Options {
-                subject: model.subject.clone(),
-                experiment,
-                sets,
-            };
-            let c = compile_file(&model.file, &opts)?;
-            let method = parse_method(&method, rtol, atol, &step)?;
-            let t_end_text = t_end.clone();
-            let t_end = match t_end {
-                Some(t) => parse_time("--t-end", &t)?,
-                None => c.model.duration.unwrap_or(10.0),
-            };
-            let dt_value = match &dt {
-                Some(d) => parse_time("--dt", d)?,
-                None => 0.005,
-            };
-            // The output grid is allocated up front: refuse one no machine holds.
-            let rows = t_end / dt_value;
-            if rows > MAX_ROWS {
-                return Err(Error::msg(format!(
-                    "--t-end {} with --dt {}: {rows:.3e} output rows are more than {MAX_ROWS:e}; choose a larger --dt or a shorter --t-end",
-                    t_end_text.unwrap_or_else(|| format!("{t_end} s")),
-                    dt.as_deref().unwrap_or("5ms")
-                )));
-            }
-            let dt = dt_value;
-            let names = if outputs.is_empty() {
-                c.model.outputs.clone()
-            } else {
-                outputs
-            };
-            let run = simulate(&c, method, t_end, dt, &names)?;
-            for w in &run.warnings {
-                eprintln!("warning: {w}");
-            }
-            match out {
-                Some(p) => {
-                    let mut f = std::fs::File::create(&p)
-                        .map_err(|e| Error::msg(format!("{}: cannot write: {e}", p.display())))?;
-                    sim::csv::write(&mut f, &names, &run.times, &run.rows)?;
-                }
-                None => {
-                    let mut csv = Vec::new();
-                    sim::csv::write(&mut csv, &names, &run.times, &run.rows)?;
-                    stdout(&String::from_utf8_lossy(&csv))?;
-                }
-            }
-            Ok(())
-        }
+        Command::Simulate(a) => simulate_command(&a),
         Command::Build(a) => fmu_cmd::build(&a),
         Command::Run(a) => fmu_cmd::run(&a),
         Command::Fit(a) => fit_cmd::fit(&a),
@@ -190,12 +135,66 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// `msk simulate`: the output columns and the run, before writing.
+pub fn simulate_table(a: &SimulateArgs) -> Result<(Vec<String>, Run)> {
+    let opts = Options {
+        subject: a.model.subject.clone(),
+        experiment: a.experiment.clone(),
+        sets: a.sets.clone(),
+    };
+    let c = compile_file(&a.model.file, &opts)?;
+    let method = parse_method(&a.method, a.rtol, a.atol, &a.step)?;
+    let t_end = match &a.t_end {
+        Some(t) => parse_time("--t-end", t)?,
+        None => c.model.duration.unwrap_or(10.0),
+    };
+    let dt = match &a.dt {
+        Some(d) => parse_time("--dt", d)?,
+        None => 0.005,
+    };
+    // The output grid is allocated up front: refuse one no machine holds.
+    let rows = t_end / dt;
+    if rows > MAX_ROWS {
+        return Err(Error::msg(format!(
+            "--t-end {} with --dt {}: {rows:.3e} output rows are more than {MAX_ROWS:e}; choose a larger --dt or a shorter --t-end",
+            a.t_end.clone().unwrap_or_else(|| format!("{t_end} s")),
+            a.dt.as_deref().unwrap_or("5ms")
+        )));
+    }
+    let names = if a.outputs.is_empty() {
+        c.model.outputs.clone()
+    } else {
+        a.outputs.clone()
+    };
+    let run = simulate(&c, method, t_end, dt, &names)?;
+    Ok((names, run))
+}
+
+fn simulate_command(a: &SimulateArgs) -> Result<()> {
+    let (names, run) = simulate_table(a)?;
+    for w in &run.warnings {
+        eprintln!("warning: {w}");
+    }
+    match &a.out {
+        Some(p) => {
+            let mut f = std::fs::File::create(p)
+                .map_err(|e| Error::msg(format!("{}: cannot write: {e}", p.display())))?;
+            sim::csv::write(&mut f, &names, &run.times, &run.rows)
+        }
+        None => {
+            let mut csv = Vec::new();
+            sim::csv::write(&mut csv, &names, &run.times, &run.rows)?;
+            stdout(&String::from_utf8_lossy(&csv))
+        }
+    }
+}
+
 /// The most rows `simulate` writes (its grid of times is allocated up front).
 const MAX_ROWS: f64 = 1e7;
 
 /// Compiles and prints the checker's warnings to stderr.
 pub fn compile_file(path: &Path, opts: &Options) -> Result<Compiled> {
-    let c = compile::compile_path(path, opts)?;
+    let c = compile::compile(&inproc::read_model(path)?, opts)?;
     if !c.warnings.is_empty() {
         eprint!("{}", c.render_warnings());
     }
@@ -314,9 +313,7 @@ pub fn simulate(
 }
 
 fn check(m: &ModelArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&m.file)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", m.file.display())))?;
-    let source = crate::diag::Source::new(m.file.display().to_string(), text);
+    let source = inproc::read_model(&m.file)?;
     // Which subjects and experiments to check: all, unless one is named.
     let first = compile::compile(
         &source,
@@ -440,6 +437,9 @@ fn ode(m: &ModelArgs, experiment: Option<String>, json: bool) -> Result<()> {
 /// Writes to standard output. A reader that closed the pipe early
 /// (`msk ode FILE | head`) is no error, and no panic as `println!` has.
 fn stdout(text: &str) -> Result<()> {
+    if inproc::capture(text) {
+        return Ok(());
+    }
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {

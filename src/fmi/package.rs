@@ -9,6 +9,7 @@ use crate::eval::Evaluator;
 use crate::ir::Model;
 use crate::sim::Method;
 use quick_xml::escape::escape;
+use std::borrow::Cow;
 use std::fmt::Write as _;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -23,12 +24,22 @@ pub struct Built {
     pub model_identifier: String,
     pub n_variables: usize,
     pub warnings: Vec<String>,
+    /// Size of the written archive in bytes.
+    pub bytes: u64,
 }
 
-/// Where the prebuilt runtime library is: `$MSK_FMU_RUNTIME`, next to the
-/// running executable (target/<profile>/msk, or one level up for test
-/// executables in target/<profile>/deps), or in this source tree's target
-/// directory.
+/// The runtime library embedded at build time (see build.rs), if any.
+#[cfg(msk_embedded_runtime)]
+const EMBEDDED: Option<&[u8]> = Some(include_bytes!(concat!(env!("OUT_DIR"), "/libmsk_fmu.so")));
+#[cfg(not(msk_embedded_runtime))]
+const EMBEDDED: Option<&[u8]> = None;
+
+/// How to get an `msk` whose `build` needs nothing else.
+const HOW_TO_EMBED: &str = "install msk with the runtime embedded (`cargo install --path . --profile dist --features embed-fmu-runtime` in the source repository, or `pip install` of the wheel), or point MSK_FMU_RUNTIME at a libmsk_fmu.so";
+
+/// Where a prebuilt runtime library file is: `$MSK_FMU_RUNTIME`, else next
+/// to the running executable (target/<profile>/msk, or one level up for
+/// test executables in target/<profile>/deps).
 pub fn find_runtime() -> Result<PathBuf> {
     if let Some(p) = std::env::var_os("MSK_FMU_RUNTIME") {
         let p = PathBuf::from(p);
@@ -40,6 +51,25 @@ pub fn find_runtime() -> Result<PathBuf> {
             p.display()
         )));
     }
+    let candidates = beside_executable();
+    candidates
+        .iter()
+        .find(|c| c.is_file())
+        .cloned()
+        .ok_or_else(|| {
+            Error::msg(format!(
+                "the FMU runtime library ({RUNTIME_FILE}) was not found (looked in {})",
+                candidates
+                    .iter()
+                    .map(|c| c.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+            .with_help(HOW_TO_EMBED)
+        })
+}
+
+fn beside_executable() -> Vec<PathBuf> {
     let mut candidates = Vec::new();
     if let Ok(exe) = std::env::current_exe()
         && let Some(dir) = exe.parent()
@@ -50,53 +80,59 @@ pub fn find_runtime() -> Result<PathBuf> {
             candidates.push(up.join(RUNTIME_FILE));
         }
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let profile = if cfg!(debug_assertions) {
-        "debug"
-    } else {
-        "release"
-    };
-    if let Some(t) = std::env::var_os("CARGO_TARGET_DIR") {
-        candidates.push(PathBuf::from(t).join(profile).join(RUNTIME_FILE));
-    }
-    candidates.push(root.join("target").join(profile).join(RUNTIME_FILE));
-    for c in &candidates {
-        if c.is_file() {
-            return Ok(c.clone());
-        }
-    }
-    Err(Error::msg(format!(
-        "the FMU runtime library ({RUNTIME_FILE}) was not found (looked in {}); build it with `cargo build --release --workspace` or point MSK_FMU_RUNTIME at it",
-        candidates
-            .iter()
-            .map(|c| c.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", ")
-    )))
+    candidates
 }
 
-/// `find_runtime`, and when that fails in a source checkout (`cargo run`),
-/// builds the runtime with cargo into the running executable's target
-/// directory first. Not for use inside `cargo test` (cargo's lock).
-pub fn find_or_build_runtime() -> Result<PathBuf> {
-    if let Ok(p) = find_runtime() {
-        return Ok(p);
-    }
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
-    let exe =
-        std::env::current_exe().map_err(|e| Error::msg(format!("current executable: {e}")))?;
-    let (Some(profile_dir), true) = (exe.parent(), manifest.is_file()) else {
-        return find_runtime();
+/// The runtime library's bytes: `$MSK_FMU_RUNTIME`, else the one embedded
+/// in this build, else a file next to the executable, else (an executable
+/// in a source checkout's `target/<profile>/`, as `cargo run` makes) one
+/// built there with cargo. Not for use inside `cargo test` (cargo's lock).
+pub fn load_runtime() -> Result<Cow<'static, [u8]>> {
+    let read = |p: &Path| {
+        std::fs::read(p).map(Cow::Owned).map_err(|e| {
+            Error::msg(format!(
+                "{}: cannot read the runtime library: {e}",
+                p.display()
+            ))
+        })
     };
-    let Some(target_dir) = profile_dir.parent() else {
-        return find_runtime();
+    if std::env::var_os("MSK_FMU_RUNTIME").is_some() {
+        return read(&find_runtime()?);
+    }
+    if let Some(bytes) = EMBEDDED {
+        return Ok(Cow::Borrowed(bytes));
+    }
+    match find_runtime() {
+        Ok(p) => read(&p),
+        Err(e) => match build_in_checkout()? {
+            Some(p) => read(&p),
+            None => Err(e),
+        },
+    }
+}
+
+/// Builds the runtime with cargo when the running executable is
+/// `<root>/target/<profile>/msk` of a source checkout (found from the
+/// executable's location, not from where it was built); None elsewhere.
+fn build_in_checkout() -> Result<Option<PathBuf>> {
+    let Ok(exe) = std::env::current_exe() else {
+        return Ok(None);
+    };
+    let Some(profile_dir) = exe.parent() else {
+        return Ok(None);
     };
     let profile = profile_dir
         .file_name()
         .and_then(|n| n.to_str())
         .unwrap_or("");
-    if !["debug", "release"].contains(&profile) {
-        return find_runtime();
+    let target_dir = profile_dir.parent();
+    let root = target_dir.and_then(Path::parent);
+    let (Some(target_dir), Some(root)) = (target_dir, root) else {
+        return Ok(None);
+    };
+    let manifest = root.join("Cargo.toml");
+    if !["debug", "release"].contains(&profile) || !root.join("fmu/Cargo.toml").is_file() {
+        return Ok(None);
     }
     eprintln!("building the FMU runtime (cargo build -p msk-fmu --{profile}) ...");
     let mut cmd =
@@ -113,7 +149,7 @@ pub fn find_or_build_runtime() -> Result<PathBuf> {
             "building the FMU runtime failed; run `cargo build --release --workspace`",
         ));
     }
-    find_runtime()
+    find_runtime().map(Some)
 }
 
 /// The compiled model and everything derived from it that goes in the archive.
@@ -150,13 +186,18 @@ pub fn prepare(model: &Model) -> Result<Prepared> {
 
 /// Writes the `.fmu` for a compiled model, with the runtime library at `runtime`.
 pub fn build(model: &Model, runtime: &Path, out: &Path) -> Result<Built> {
-    let p = prepare(model)?;
     let lib = std::fs::read(runtime).map_err(|e| {
         Error::msg(format!(
             "{}: cannot read the runtime library: {e}",
             runtime.display()
         ))
     })?;
+    build_with(model, &lib, out)
+}
+
+/// Writes the `.fmu` for a compiled model with the runtime library `lib`.
+pub fn build_with(model: &Model, lib: &[u8], out: &Path) -> Result<Built> {
+    let p = prepare(model)?;
     let json = serde_json::to_vec(&p.resource).map_err(|e| Error::msg(format!("JSON: {e}")))?;
     let id = &p.resource.model_identifier;
     let file = std::fs::File::create(out)
@@ -169,7 +210,7 @@ pub fn build(model: &Model, runtime: &Path, out: &Path) -> Result<Built> {
     let ierr = |e: std::io::Error| Error::msg(format!("{}: {e}", out.display()));
     let entries: Vec<(String, &[u8], zip::write::SimpleFileOptions)> = vec![
         ("modelDescription.xml".into(), p.xml.as_bytes(), deflate),
-        (format!("binaries/linux64/{id}.so"), &lib, exec),
+        (format!("binaries/linux64/{id}.so"), lib, exec),
         (format!("resources/{RESOURCE_FILE}"), &json, deflate),
         (
             "documentation/index.html".into(),
@@ -182,11 +223,13 @@ pub fn build(model: &Model, runtime: &Path, out: &Path) -> Result<Built> {
         zip.write_all(bytes).map_err(ierr)?;
     }
     zip.finish().map_err(zerr)?;
+    let bytes = std::fs::metadata(out).map_err(ierr)?.len();
     Ok(Built {
         guid: p.resource.guid.clone(),
         model_identifier: id.clone(),
         n_variables: p.vars.vars.len(),
         warnings: p.vars.warnings,
+        bytes,
     })
 }
 
@@ -270,4 +313,16 @@ pub fn documentation(res: &Resource, v: &Vars) -> String {
     }
     h.push_str("</body>\n</html>\n");
     h
+}
+
+/// A file size for messages: `812 kB`, `1.4 MB` (decimal units).
+pub fn human_size(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b < 1e3 {
+        format!("{bytes} B")
+    } else if b < 1e6 {
+        format!("{:.0} kB", b / 1e3)
+    } else {
+        format!("{:.1} MB", b / 1e6)
+    }
 }

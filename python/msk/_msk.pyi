@@ -1,0 +1,23 @@
+"""Type stubs of the compiled module (python/src/lib.rs)."""
+
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+def run(args: List[str], model: Optional[Tuple[str, str]] = None) -> str: ...
+def simulate(
+    args: List[str], model: Optional[Tuple[str, str]] = None
+) -> Tuple[List[str], npt.NDArray[np.float64], npt.NDArray[np.float64], List[str]]: ...
+def build_fmu(
+    file: str,
+    out: str,
+    subject: Optional[str] = None,
+    experiment: Optional[str] = None,
+    model: Optional[Tuple[str, str]] = None,
+) -> Dict[str, Any]: ...
+def model_info(file: str, subject: Optional[str] = None, model: Optional[Tuple[str, str]] = None) -> str: ...
+def fmu_runtime_bytes() -> int: ...
+def main(argv: List[str]) -> int: ...

@@ -1,0 +1,106 @@
+//! Running `msk` commands inside another program (the Python API): the
+//! command's standard output is captured instead of printed, and the model
+//! file may be given as text (a model shipped to a worker that lacks the
+//! file), so results and errors are exactly those of the command line.
+
+use super::Cli;
+use crate::diag::{Error, Result, Source};
+use clap::Parser;
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+thread_local! {
+    /// Standard output of the command running on this thread, when captured.
+    static CAPTURED: RefCell<Option<String>> = const { RefCell::new(None) };
+    /// The model text to use for this path instead of reading the file.
+    static MODEL: RefCell<Option<(PathBuf, String)>> = const { RefCell::new(None) };
+}
+
+/// Restores the thread's state when the command returns or unwinds.
+struct Reset;
+
+impl Drop for Reset {
+    fn drop(&mut self) {
+        CAPTURED.with(|c| c.borrow_mut().take());
+        MODEL.with(|m| m.borrow_mut().take());
+    }
+}
+
+/// Runs `msk ARGS...` (without the program name) and returns what it wrote
+/// to standard output. `model` gives the text of the model file named in
+/// the arguments; without it the file is read.
+pub fn run_captured(args: &[String], model: Option<(PathBuf, String)>) -> Result<String> {
+    let cli = parse(args)?;
+    with_model(model, || {
+        CAPTURED.with(|c| *c.borrow_mut() = Some(String::new()));
+        super::run(cli)?;
+        Ok(CAPTURED.with(|c| c.borrow_mut().take()).unwrap_or_default())
+    })
+}
+
+/// Parses `msk ARGS...` (without the program name); a usage error is an
+/// error carrying clap's message.
+pub fn parse(args: &[String]) -> Result<Cli> {
+    let argv = std::iter::once("msk".to_string()).chain(args.iter().cloned());
+    Cli::try_parse_from(argv).map_err(|e| Error::msg(e.render().to_string().trim_end().to_string()))
+}
+
+/// Runs `f` with `model` as the text of its model file (see `read_model`).
+pub fn with_model<T>(model: Option<(PathBuf, String)>, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    let _reset = Reset;
+    MODEL.with(|m| *m.borrow_mut() = model);
+    f()
+}
+
+/// The `msk` program: parses `argv` (program name first), runs the command
+/// and returns the exit status, printing errors to stderr (design.md: every
+/// error, command-line misuse included, exits with 1).
+pub fn main<I, T>(argv: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(argv) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 1 } else { 0 };
+        }
+    };
+    match super::run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprint!("{}", e.render());
+            1
+        }
+    }
+}
+
+/// Appends to the captured output; false when output is not captured.
+pub(super) fn capture(text: &str) -> bool {
+    CAPTURED.with(|c| match c.borrow_mut().as_mut() {
+        Some(buf) => {
+            buf.push_str(text);
+            true
+        }
+        None => false,
+    })
+}
+
+/// The model file as a source: the text given to `run_captured` for this
+/// path, else the file's contents.
+pub fn read_model(path: &Path) -> Result<Arc<Source>> {
+    let given = MODEL.with(|m| {
+        m.borrow()
+            .as_ref()
+            .filter(|(p, _)| p == path)
+            .map(|(_, t)| t.clone())
+    });
+    let text = match given {
+        Some(t) => t,
+        None => std::fs::read_to_string(path)
+            .map_err(|e| Error::msg(format!("{}: cannot read: {e}", path.display())))?,
+    };
+    Ok(Source::new(path.display().to_string(), text))
+}
