@@ -78,7 +78,8 @@ def test_fmu_binary_needs_only_old_glibc(elbow_fmu, tmp_path):
     from elftools.elf.elffile import ELFFile
 
     with open(tmp_path / so, "rb") as f:
-        assert not ELFFile(f).has_dwarf_info()
+        debug = [s.name for s in ELFFile(f).iter_sections() if s.name.startswith(".debug")]
+    assert debug == [], f"debug sections left: {debug}"
 
 
 @pytest.mark.wheel
