@@ -342,6 +342,10 @@ fn show_progress(a: &FitArgs) -> bool {
     !a.json && std::io::stderr().is_terminal()
 }
 
+fn read_source(p: &Path) -> Result<Arc<Source>> {
+    super::inproc::read_model(p)
+}
+
 /// Measured vs simulated and the residual, one pair of panels per trial.
 pub fn plot_fit(path: &Path, pb: &Problem, x: &[f64]) -> Result<()> {
     let mut panels = Vec::new();
@@ -433,7 +437,7 @@ pub fn plot_surface(path: &Path, pb: &Problem, res: &FitResult, names: &[String]
 }
 
 pub fn fit(a: &FitArgs) -> Result<()> {
-    let session = Session::from_path(&a.file)?;
+    let session = Session::new(read_source(&a.file)?)?;
     let specs = trial_specs(a, &session)?;
     let opts = fit_options(a)?;
     let pb = Problem::new(&session, &specs, &opts)?;
@@ -463,7 +467,7 @@ pub fn fit(a: &FitArgs) -> Result<()> {
 }
 
 pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
-    let session = Session::from_path(&a.fit.file)?;
+    let session = Session::new(read_source(&a.fit.file)?)?;
     let specs = trial_specs(&a.fit, &session)?;
     let mut fo = fit_options(&a.fit)?;
     // One indicator for the whole diagnosis rather than one per refit.

@@ -96,7 +96,10 @@ pub fn run(a: &IdentArgs) -> Result<()> {
         sets: a.sets.clone(),
         seed: a.seed.unwrap_or(ident::DEFAULT_SEED),
     };
-    let mut report = ident::analyse_path(&a.model.file, &opts)?;
+    let mut report = ident::analyse(
+        &crate::session::Session::new(super::inproc::read_model(&a.model.file)?)?,
+        &opts,
+    )?;
     if !a.data.is_empty() || a.trials.is_some() {
         report.practical = Some(practical(a, &report)?);
     }
