@@ -203,8 +203,7 @@ joint j2 hinge a -> b at 0.2 m { coordinate q2 }
 "#;
     for form in [Form::Symbolic, Form::Recursive] {
         let err = compile_with(&Source::new("bad.msk", text), &Options::default(), form)
-            .err()
-            .expect("refused");
+            .expect_err("refused");
         assert!(
             err.render().contains("not positive definite"),
             "{form:?}: {}",

@@ -378,23 +378,21 @@ impl Ctx<'_> {
                     );
                 }
             }
-            if !mass_failed && n > 0 {
-                if !self.positive_definite(&v[checks.len()..]) {
-                    mass_failed = true;
-                    let at = self.show_coords(&q);
-                    let span = self
-                        .file
-                        .segments
-                        .iter()
-                        .find(|s| matches!(s.kind, crate::syntax::ast::SegmentKind::Moving(_)))
-                        .map(|s| s.name.span)
-                        .unwrap_or_default();
-                    self.push(
+            if !mass_failed && n > 0 && !self.positive_definite(&v[checks.len()..]) {
+                mass_failed = true;
+                let at = self.show_coords(&q);
+                let span = self
+                    .file
+                    .segments
+                    .iter()
+                    .find(|s| matches!(s.kind, crate::syntax::ast::SegmentKind::Moving(_)))
+                    .map(|s| s.name.span)
+                    .unwrap_or_default();
+                self.push(
                         Diagnostic::error(format!("the mass matrix is not positive definite (at {at})"))
                             .at(span)
                             .help("a coordinate moves no mass or inertia there: give the segment an inertia, or check a slider's axis"),
                     );
-                }
             }
         }
     }
