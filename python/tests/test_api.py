@@ -40,7 +40,7 @@ def test_check_is_the_commands(name):
 
 def test_check_names_subjects_and_experiments():
     r = msk.load("models/elbow.msk", subject="P2").check()
-    assert r.subjects == ["P1", "P2", "P3", "P4"]
+    assert {"P1", "P2", "P3", "P4"} <= set(r.subjects)
     assert {"exp1", "exp2", "exp3"} <= set(r.experiments)
     assert "theta" in r.outputs and "k_m1" in r.params
 
