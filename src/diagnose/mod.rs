@@ -475,7 +475,7 @@ pub fn diagnose(
             &staged
         };
         let file = stage_session.file();
-        let cands: Vec<Candidate> = effects::candidates(&text, &file, &measured, &driven, sc)
+        let cands: Vec<Candidate> = effects::candidates(&text, file, &measured, &driven, sc)
             .into_iter()
             .filter(|c| !chosen.iter().any(|e| e == c.effect))
             .collect();
@@ -574,7 +574,7 @@ pub fn diagnose(
                 r,
             ));
         }
-        let cands_again = effects::candidates(&text, &file, &measured, &driven, sc);
+        let cands_again = effects::candidates(&text, file, &measured, &driven, sc);
         // Best passing candidate by BIC.
         let mut order: Vec<usize> = (0..results.len()).collect();
         order.sort_by(|&a, &b| results[a].1.dbic.total_cmp(&results[b].1.dbic));

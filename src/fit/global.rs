@@ -76,9 +76,9 @@ impl Problem {
         let v = &self.vars[i];
         self.trials.iter().enumerate().all(|(k, t)| {
             let m = &t.ev.model;
-            m.states.iter().any(|s| {
-                m.dag.node(s.start) == crate::ir::expr::Node::Param(v.index[k] as u32)
-            })
+            m.states
+                .iter()
+                .any(|s| m.dag.node(s.start) == crate::ir::expr::Node::Param(v.index[k] as u32))
         })
     }
 
