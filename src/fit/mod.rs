@@ -699,6 +699,18 @@ impl Problem {
                 out
             }
             Seeds::List(l) => l.iter().map(|x| clampv(x.clone())).collect(),
+            // The first points of the global search (`global_starts` adds
+            // its space-filling design to these): the given ones, then the
+            // thesis's seeds.
+            Seeds::Global { first, .. } => {
+                let mut out: Vec<Vec<f64>> = first.iter().map(|x| clampv(x.clone())).collect();
+                for s in self.seeds(&Seeds::Thesis) {
+                    if !out.contains(&s) {
+                        out.push(s);
+                    }
+                }
+                out
+            }
         }
     }
 
