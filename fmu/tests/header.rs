@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 /// The directory of fmi2Functions.h in the venv's fmpy package.
-fn official_headers() -> Option<PathBuf> {
-    let py = common::python()?;
+fn official_headers() -> PathBuf {
+    let py = common::python();
     let out = Command::new(&py)
         .args([
             "-c",
@@ -29,7 +29,7 @@ fn official_headers() -> Option<PathBuf> {
         "no fmi2Functions.h in {}",
         dir.display()
     );
-    Some(dir)
+    dir
 }
 
 pub fn generate_header(out: &std::path::Path) {
@@ -91,13 +91,9 @@ pub fn generate_header(out: &std::path::Path) {
 }
 
 #[test]
+#[ignore = "needs fmpy"]
 fn cbindgen_header_matches_the_official_fmi2_headers() {
-    let Some(fmi) = official_headers() else {
-        println!(
-            "skipped: no Python with fmpy (set MSK_PYTHON or run .ci/setup) to take the official FMI 2.0 headers from"
-        );
-        return;
-    };
+    let fmi = official_headers();
     let dir = common::tempdir();
     let header = dir.path().join("msk_fmu.h");
     generate_header(&header);

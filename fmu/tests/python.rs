@@ -89,10 +89,7 @@ fn write(path: &Path, names: &[String], times: &[f64], rows: &[Vec<f64>]) {
 }
 
 fn interop(check: &str, envs: &[(&str, &Path)]) {
-    let Some(py) = common::python() else {
-        println!("skipped: no Python (set MSK_PYTHON or run .ci/setup to make .venv)");
-        return;
-    };
+    let py = common::python();
     let script = common::root().join("tests/python/interop.py");
     let mut cmd = Command::new(&py);
     cmd.arg(&script).arg(check).arg(prepared());
@@ -110,22 +107,32 @@ fn interop(check: &str, envs: &[(&str, &Path)]) {
 }
 
 #[test]
+#[ignore = "needs fmpy"]
 fn fmpy_validate_reports_no_problem() {
     interop("validate", &[]);
 }
 
 #[test]
+#[ignore = "needs fmpy"]
+fn fmpy_calls_all_return_ok_and_start_values_written_back_change_nothing() {
+    interop("calls", &[]);
+}
+
+#[test]
+#[ignore = "needs fmpy"]
 fn fmpy_simulate_matches_msk_simulate() {
     interop("simulate", &[]);
 }
 
 #[test]
+#[ignore = "needs fmu-manipulation-toolbox"]
 fn fmutool_check_reports_no_error() {
     interop("fmutool", &[]);
 }
 
 /// fmi-sim is installed by .ci/setup into ~/.cache/msk-tools (MSK_FMI_SIM, set by .ci/test).
 #[test]
+#[ignore = "needs fmi-sim"]
 fn fmi_sim_simulates_the_elbow() {
     let exe = std::env::var_os("MSK_FMI_SIM")
         .map(PathBuf::from)
@@ -133,17 +140,10 @@ fn fmi_sim_simulates_the_elbow() {
             PathBuf::from(std::env::var("HOME").unwrap_or_default())
                 .join(".cache/msk-tools/bin/fmi-sim")
         });
-    if !exe.is_file() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "fmi-sim is missing at {} (.ci/setup installs it)",
-            exe.display()
-        );
-        println!(
-            "skipped: fmi-sim not installed at {} (run .ci/setup)",
-            exe.display()
-        );
-        return;
-    }
+    assert!(
+        exe.is_file(),
+        "fmi-sim is missing at {} (.ci/setup installs it)",
+        exe.display()
+    );
     interop("fmisim", &[("MSK_FMI_SIM", &exe)]);
 }

@@ -2,6 +2,10 @@
 //! every misuse, the known pitfalls of real clients, FMU state, directional
 //! derivatives, tunable parameters and independent instances in threads.
 
+// SAFETY: these tests call the FMU's C functions directly, with instance
+// pointers from the host and arrays of the stated lengths.
+#![allow(unsafe_code)]
+
 mod common;
 
 use msk::eval::Evaluator;
@@ -486,13 +490,23 @@ fn every_misuse_returns_error_with_a_message() {
         "not allowed",
         &mut statuses,
     );
-    // Bad values and references.
+    // Values outside their range or domain: fmi2Discard.
+    assert_eq!(i.enter_initialization_mode(), OK);
     for (vr, v, what, text) in [
         (f1, f64::NAN, "NaN input", "finite"),
         (f1, f64::INFINITY, "infinite input", "finite"),
         (k_m1, f64::NEG_INFINITY, "infinite parameter", "finite"),
         (k_m1, 5000.0, "parameter above max", "maximum"),
         (f1, -1.0, "negative contractile force", "minimum"),
+    ] {
+        let s = i.set_real(&[vr], &[v]);
+        assert_eq!(s, DISCARD, "{what} returned {s}");
+        let m = i.last_message();
+        assert!(m.contains(text), "{what}: message `{m}` lacks `{text}`");
+    }
+    assert_eq!(i.reset(), OK);
+    // Wrong references.
+    for (vr, v, what, text) in [
         (theta, 1.0, "setting an output", "cannot be set"),
         (
             bad_vr,
@@ -607,15 +621,6 @@ fn every_misuse_returns_error_with_a_message() {
         "not a serialised",
         &mut statuses,
     );
-    // An error leaves the instance in the error state until reset.
-    assert_eq!(i.enter_initialization_mode(), OK);
-    statuses.push(i.set_real(&[f1], &[f64::NAN]));
-    assert_eq!(
-        i.exit_initialization_mode(),
-        ERROR,
-        "calls after an error are refused"
-    );
-    assert_eq!(i.reset(), OK);
     // After all that, a normal run works.
     assert_eq!(i.setup_experiment(None, 0.0, Some(1.0)), OK);
     assert_eq!(i.enter_initialization_mode(), OK);
@@ -630,7 +635,7 @@ fn every_misuse_returns_error_with_a_message() {
         "not allowed in state Terminated",
         &mut statuses,
     );
-    assert!(!statuses.contains(&DISCARD), "fmi2Discard returned");
+    assert!(statuses.iter().all(|s| *s == ERROR));
     drop(i);
 
     // Instantiation failures return NULL with a message.

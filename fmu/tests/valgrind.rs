@@ -6,17 +6,13 @@ mod common;
 use std::process::Command;
 
 #[test]
+#[ignore = "needs valgrind and fmpy"]
 fn ten_thousand_cycles_leak_nothing() {
-    if Command::new("valgrind").arg("--version").output().is_err() {
-        println!("skipped: valgrind is not installed");
-        return;
-    }
-    let Some(py) = common::python() else {
-        println!(
-            "skipped: no Python with fmpy for the FMI headers (set MSK_PYTHON or run .ci/setup)"
-        );
-        return;
-    };
+    assert!(
+        Command::new("valgrind").arg("--version").output().is_ok(),
+        "valgrind is not installed (.ci/setup installs it)"
+    );
+    let py = common::python();
     let out = Command::new(&py)
         .args([
             "-c",

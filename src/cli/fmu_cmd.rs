@@ -57,7 +57,42 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         built.n_variables,
         built.guid
     );
+    for line in host_notes(&c.model) {
+        eprintln!("note: {line}");
+    }
     Ok(())
+}
+
+/// What a host must know to drive the FMU as `msk simulate` runs the model.
+fn host_notes(model: &crate::ir::Model) -> Vec<String> {
+    use crate::ir::StateKind;
+    let mut notes = Vec::new();
+    let inputs: Vec<&str> = model.inputs.iter().map(|u| u.name.as_str()).collect();
+    if !inputs.is_empty() {
+        notes.push(format!(
+            "inputs {} play the experiment's signals until the host sets them, then hold the host's values",
+            inputs.join(", ")
+        ));
+    }
+    let coords: Vec<&str> = model
+        .states
+        .iter()
+        .filter(|s| matches!(s.kind, StateKind::Position(_) | StateKind::Velocity(_)))
+        .map(|s| s.name.as_str())
+        .collect();
+    if !coords.is_empty() {
+        notes.push(format!(
+            "states are not settable: a host sets where {} start{} with {}",
+            coords.join(", "),
+            if coords.len() == 1 { "s" } else { "" },
+            coords
+                .iter()
+                .map(|c| format!("`{c}.start`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    notes
 }
 
 /// A `--set` value in SI: `NAME=VALUE[unit]`; a coordinate name means its

@@ -138,11 +138,10 @@ pub fn input_defaults(model: &Model) -> Vec<f64> {
     model.dag.eval_many(&roots, &leaves)
 }
 
-/// The start state the runtime computes from the compiled parameters and
-/// the default inputs (the XML start of `theta.start` is this).
+/// The start state the runtime computes from the compiled parameters with
+/// the experiment's input signals (the XML start of `theta.start` is this).
 pub fn default_start(ev: &Evaluator, method: Method) -> Result<Vec<f64>, String> {
-    let u = input_defaults(&ev.model);
-    let st = Stepper::new(ev, None, 0.0, None, Inputs::Held(u), method).map_err(|e| e.render())?;
+    let st = Stepper::new(ev, None, 0.0, None, Inputs::Model, method).map_err(|e| e.render())?;
     Ok(st.state().to_vec())
 }
 
@@ -176,282 +175,339 @@ pub fn leaves(dag: &Dag, roots: &[NodeId]) -> Leaves {
 /// Builds the variable list. `start` is the default start state
 /// (`default_start`).
 pub fn variables(model: &Model, start: &[f64]) -> Vars {
-    let mut vars: Vec<Var> = Vec::new();
-    let mut warnings = Vec::new();
-    let mut names: HashSet<String> = HashSet::new();
-    let n_states = model.states.len();
+    let mut b = Builder {
+        model,
+        vars: Vec::new(),
+        names: HashSet::new(),
+        warnings: Vec::new(),
+        state_var: vec![usize::MAX; model.states.len()],
+    };
+    let param_var = b.params();
+    let start_var = b.starts(start);
+    let input_var = b.inputs();
+    let out_q = b.output_quantities();
+    for &qi in &out_q {
+        b.quantity(qi, true);
+    }
+    b.internal_states();
+    let deriv_var = b.derivatives();
+    let input_names: HashSet<&str> = model.inputs.iter().map(|u| u.name.as_str()).collect();
+    for qi in 0..model.quantities.len() {
+        if !out_q.contains(&qi) && !input_names.contains(model.quantities[qi].name.as_str()) {
+            b.quantity(qi, false);
+        }
+    }
+    Vars {
+        vars: b.vars,
+        state_var: b.state_var,
+        deriv_var,
+        input_var,
+        param_var,
+        start_var,
+        warnings: b.warnings,
+    }
+}
 
-    // Parameters used only by start expressions matter only at initialization.
+/// The variable list as it is built, in value-reference order.
+struct Builder<'m> {
+    model: &'m Model,
+    vars: Vec<Var>,
+    names: HashSet<String>,
+    warnings: Vec<String>,
+    /// State i -> its variable (usize::MAX until known).
+    state_var: Vec<usize>,
+}
+
+/// A variable with the fields most variables share.
+fn plain(name: String, kind: Kind, causality: Causality, dim: Dim, description: String) -> Var {
+    Var {
+        name,
+        kind,
+        causality,
+        variability: Variability::Continuous,
+        initial: Some("calculated"),
+        dim,
+        start: None,
+        min: None,
+        max: None,
+        description,
+        display: display_for(dim, false),
+        derivative_of: None,
+        state: None,
+    }
+}
+
+impl Builder<'_> {
+    /// `base`, or `base` with underscores appended until no variable has it.
+    fn unique(&mut self, base: String) -> String {
+        let mut name = base;
+        while self.names.contains(&name) {
+            name.push('_');
+        }
+        self.names.insert(name.clone());
+        name
+    }
+
+    fn push(&mut self, var: Var) -> usize {
+        self.vars.push(var);
+        self.vars.len() - 1
+    }
+
+    fn is_coord(&self, name: &str) -> bool {
+        self.model.states.iter().any(|s| {
+            s.name == name && matches!(s.kind, StateKind::Position(_) | StateKind::Velocity(_))
+        })
+    }
+
+    /// Parameters: tunable when the dynamics, outputs or input signals read
+    /// them, fixed when only start expressions do.
+    fn params(&mut self) -> Vec<usize> {
+        let model = self.model;
+        let dynamic_params = leaves(&model.dag, &dynamic_roots(model)).params;
+        let mut param_var = Vec::new();
+        for (k, p) in model.params.iter().enumerate() {
+            let (mut min, mut max) = (None, None);
+            if let Role::Estimated { lower, upper, .. } = p.role {
+                let (lo, hi) = (lower.min(p.value), upper.max(p.value));
+                if lo < lower || hi > upper {
+                    self.warnings.push(format!("parameter `{}` = {} lies outside its declared bounds [{lower}, {upper}]; min/max widened", p.name, p.value));
+                }
+                min = Some(lo);
+                max = Some(hi);
+            }
+            self.names.insert(p.name.clone());
+            let mut var = plain(
+                p.name.clone(),
+                Kind::Param(k),
+                Causality::Parameter,
+                p.unit.dim,
+                match &p.role {
+                    Role::Known => "known parameter".into(),
+                    Role::Estimated { guess, .. } => {
+                        format!("parameter to estimate (guess {guess})")
+                    }
+                },
+            );
+            var.variability = if dynamic_params.contains(&k) {
+                Variability::Tunable
+            } else {
+                Variability::Fixed
+            };
+            var.initial = Some("exact");
+            var.start = Some(p.value);
+            var.min = min;
+            var.max = max;
+            var.display = display_for(p.unit.dim, p.unit.text == "mm");
+            param_var.push(self.push(var));
+        }
+        param_var
+    }
+
+    /// `theta.start` for every coordinate and velocity: exact parameters,
+    /// the only way to set where a state starts (states are not settable).
+    fn starts(&mut self, start: &[f64]) -> Vec<Option<usize>> {
+        let model = self.model;
+        let mut start_var = vec![None; model.states.len()];
+        for (i, s) in model.states.iter().enumerate() {
+            if !matches!(s.kind, StateKind::Position(_) | StateKind::Velocity(_)) {
+                continue;
+            }
+            let name = self.unique(format!("{}.start", s.name));
+            let l = leaves(&model.dag, &[s.start]);
+            let follows = if l.params.is_empty() && l.states.is_empty() && l.inputs.is_empty() {
+                String::new()
+            } else {
+                "; the model computes it from its parameters, but as an exact start it keeps this value when they change".into()
+            };
+            let mut var = plain(
+                name,
+                Kind::Start(i),
+                Causality::Parameter,
+                s.unit.dim,
+                format!(
+                    "start value of {} (set this to start elsewhere: the state itself cannot be set){follows}",
+                    s.name
+                ),
+            );
+            var.variability = Variability::Fixed;
+            var.initial = Some("exact");
+            var.start = Some(start[i]);
+            start_var[i] = Some(self.push(var));
+        }
+        start_var
+    }
+
+    /// Inputs: they play the experiment's signal until the host sets them.
+    fn inputs(&mut self) -> Vec<usize> {
+        let model = self.model;
+        let defaults = input_defaults(model);
+        let mut input_var = Vec::new();
+        for (j, u) in model.inputs.iter().enumerate() {
+            if self.names.contains(&u.name) {
+                self.warnings
+                    .push(format!("input `{}` has the name of a parameter", u.name));
+            }
+            self.names.insert(u.name.clone());
+            let contractile = matches!(u.kind, crate::ir::InputKind::Contractile(_));
+            let what = match &u.kind {
+                crate::ir::InputKind::Contractile(m) => {
+                    format!("contractile-element tension of {m}")
+                }
+                crate::ir::InputKind::Torque(j) => format!("external torque on {j}"),
+            };
+            let signal = crate::ir::print::Namer::new(model, &[u.signal]).expr(u.signal);
+            let mut var = plain(
+                u.name.clone(),
+                Kind::Input(j),
+                Causality::Input,
+                u.unit.dim,
+                format!(
+                    "{what}; plays its signal {signal} (the experiment's input) until the host sets it, then holds the host's value"
+                ),
+            );
+            var.initial = None;
+            var.start = Some(defaults[j]);
+            var.min = contractile.then(|| 0.0f64.min(defaults[j]));
+            var.display = None;
+            input_var.push(self.push(var));
+        }
+        input_var
+    }
+
+    /// The outputs: the declared ones (not inputs), then every coordinate
+    /// and velocity that has a quantity of its name.
+    fn output_quantities(&self) -> Vec<usize> {
+        let model = self.model;
+        let input_names: HashSet<&str> = model.inputs.iter().map(|u| u.name.as_str()).collect();
+        let mut out_q: Vec<usize> = Vec::new();
+        for name in &model.outputs {
+            if let Some(qi) = model.quantities.iter().position(|q| &q.name == name)
+                && !out_q.contains(&qi)
+                && !input_names.contains(name.as_str())
+            {
+                out_q.push(qi);
+            }
+        }
+        for s in &model.states {
+            if self.is_coord(&s.name)
+                && let Some(qi) = model.quantities.iter().position(|q| q.name == s.name)
+                && !out_q.contains(&qi)
+            {
+                out_q.push(qi);
+            }
+        }
+        out_q
+    }
+
+    fn quantity(&mut self, qi: usize, output: bool) {
+        let q = &self.model.quantities[qi];
+        if q.delay.is_some() {
+            self.warnings.push(format!("quantity `{}` has a measurement delay, which the FMU runtime does not model; left out", q.name));
+            return;
+        }
+        if self.names.contains(&q.name) {
+            return;
+        }
+        self.names.insert(q.name.clone());
+        let state = self
+            .model
+            .states
+            .iter()
+            .position(|s| s.name == q.name && self.is_coord(&s.name));
+        if let Some(s) = state {
+            self.state_var[s] = self.vars.len();
+        }
+        let causality = if output {
+            Causality::Output
+        } else {
+            Causality::Local
+        };
+        let mut var = plain(
+            q.name.clone(),
+            Kind::Quantity(qi),
+            causality,
+            q.dim,
+            q.description.clone(),
+        );
+        var.state = state;
+        self.push(var);
+    }
+
+    /// States without a quantity of their name, as locals.
+    fn internal_states(&mut self) {
+        for (i, s) in self.model.states.iter().enumerate() {
+            if self.state_var[i] != usize::MAX {
+                continue;
+            }
+            let name = self.unique(s.name.clone());
+            let description = match &s.kind {
+                StateKind::MuscleLength(m) => format!("internal length of {m}"),
+                StateKind::Activation(m) => format!("filtered contractile force of {m}"),
+                _ => "state".into(),
+            };
+            let mut var = plain(
+                name,
+                Kind::State(i),
+                Causality::Local,
+                s.unit.dim,
+                description,
+            );
+            var.state = Some(i);
+            self.state_var[i] = self.push(var);
+        }
+    }
+
+    fn derivatives(&mut self) -> Vec<usize> {
+        let mut deriv_var = Vec::new();
+        for (i, s) in self.model.states.iter().enumerate() {
+            let name = self.unique(format!("der({})", self.vars[self.state_var[i]].name));
+            let dim = s.unit.dim.div(Dim::TIME);
+            let mut var = plain(
+                name,
+                Kind::Derivative(i),
+                Causality::Local,
+                dim,
+                format!("time derivative of {}", s.name),
+            );
+            var.derivative_of = Some(self.state_var[i]);
+            deriv_var.push(self.push(var));
+        }
+        deriv_var
+    }
+}
+
+/// Roots of everything that runs while stepping: the dynamics, switches,
+/// quantities, input signals and friction.
+fn dynamic_roots(model: &Model) -> Vec<NodeId> {
     let d = &model.dynamics;
-    let mut dyn_roots: Vec<NodeId> = d
+    let mut roots: Vec<NodeId> = d
         .mass_matrix
         .iter()
         .chain(&d.forces)
         .chain(&d.other)
         .copied()
         .collect();
-    dyn_roots.extend(model.switches.iter().map(|s| s.zero_crossing));
-    dyn_roots.extend(model.quantities.iter().map(|q| q.expr));
-    dyn_roots.extend(model.quantities.iter().filter_map(|q| q.delay));
-    dyn_roots.extend(model.inputs.iter().map(|u| u.signal));
+    roots.extend(model.switches.iter().map(|s| s.zero_crossing));
+    roots.extend(model.quantities.iter().map(|q| q.expr));
+    roots.extend(model.quantities.iter().filter_map(|q| q.delay));
+    roots.extend(model.inputs.iter().map(|u| u.signal));
     for f in &model.frictions {
-        dyn_roots.push(f.velocity);
-        dyn_roots.push(f.torque);
-        dyn_roots.extend(&f.jacobian);
+        roots.push(f.velocity);
+        roots.push(f.torque);
+        roots.extend(&f.jacobian);
     }
-    let dynamic_params = leaves(&model.dag, &dyn_roots).params;
+    roots
+}
 
-    let mut param_var = Vec::new();
-    for (k, p) in model.params.iter().enumerate() {
-        let (mut min, mut max) = (None, None);
-        if let Role::Estimated { lower, upper, .. } = p.role {
-            let (lo, hi) = (lower.min(p.value), upper.max(p.value));
-            if lo < lower || hi > upper {
-                warnings.push(format!("parameter `{}` = {} lies outside its declared bounds [{lower}, {upper}]; min/max widened", p.name, p.value));
-            }
-            min = Some(lo);
-            max = Some(hi);
-        }
-        let tunable = dynamic_params.contains(&k);
-        param_var.push(vars.len());
-        names.insert(p.name.clone());
-        vars.push(Var {
-            name: p.name.clone(),
-            kind: Kind::Param(k),
-            causality: Causality::Parameter,
-            variability: if tunable {
-                Variability::Tunable
-            } else {
-                Variability::Fixed
-            },
-            initial: Some("exact"),
-            dim: p.unit.dim,
-            start: Some(p.value),
-            min,
-            max,
-            description: match &p.role {
-                Role::Known => "known parameter".into(),
-                Role::Estimated { guess, .. } => format!("parameter to estimate (guess {guess})"),
-            },
-            display: display_for(p.unit.dim, p.unit.text == "mm"),
-            derivative_of: None,
-            state: None,
-        });
-    }
-
-    let mut start_var = vec![None; n_states];
-    for (i, s) in model.states.iter().enumerate() {
-        if !matches!(s.kind, StateKind::Position(_) | StateKind::Velocity(_)) {
-            continue;
-        }
-        let mut name = format!("{}.start", s.name);
-        while names.contains(&name) {
-            name.push('_');
-        }
-        names.insert(name.clone());
-        start_var[i] = Some(vars.len());
-        vars.push(Var {
-            name,
-            kind: Kind::Start(i),
-            causality: Causality::Parameter,
-            variability: Variability::Fixed,
-            initial: Some("exact"),
-            dim: s.unit.dim,
-            start: Some(start[i]),
-            min: None,
-            max: None,
-            description: format!("start value of {}", s.name),
-            display: display_for(s.unit.dim, false),
-            derivative_of: None,
-            state: None,
-        });
-    }
-
-    let defaults = input_defaults(model);
-    let mut input_var = Vec::new();
-    for (j, u) in model.inputs.iter().enumerate() {
-        if names.contains(&u.name) {
-            warnings.push(format!("input `{}` has the name of a parameter", u.name));
-        }
-        names.insert(u.name.clone());
-        input_var.push(vars.len());
-        let contractile = matches!(u.kind, crate::ir::InputKind::Contractile(_));
-        vars.push(Var {
-            name: u.name.clone(),
-            kind: Kind::Input(j),
-            causality: Causality::Input,
-            variability: Variability::Continuous,
-            initial: None,
-            dim: u.unit.dim,
-            start: Some(defaults[j]),
-            min: if contractile {
-                Some(0.0f64.min(defaults[j]))
-            } else {
-                None
-            },
-            max: None,
-            description: match &u.kind {
-                crate::ir::InputKind::Contractile(m) => {
-                    format!("contractile-element tension of {m}")
-                }
-                crate::ir::InputKind::Torque(j) => format!("external torque on {j}"),
-            },
-            display: None,
-            derivative_of: None,
-            state: None,
-        });
-    }
-
-    let state_names: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
-    let is_coord = |name: &str| {
-        model.states.iter().any(|s| {
-            s.name == name && matches!(s.kind, StateKind::Position(_) | StateKind::Velocity(_))
-        })
-    };
-    let mut state_var = vec![usize::MAX; n_states];
-    let push_quantity = |vars: &mut Vec<Var>,
-                         names: &mut HashSet<String>,
-                         warnings: &mut Vec<String>,
-                         state_var: &mut Vec<usize>,
-                         qi: usize,
-                         output: bool| {
-        let q = &model.quantities[qi];
-        if q.delay.is_some() {
-            warnings.push(format!("quantity `{}` has a measurement delay, which the FMU runtime does not model; left out", q.name));
-            return;
-        }
-        if names.contains(&q.name) {
-            return;
-        }
-        names.insert(q.name.clone());
-        let state = state_names.iter().position(|s| *s == q.name && is_coord(s));
-        if let Some(s) = state {
-            state_var[s] = vars.len();
-        }
-        vars.push(Var {
-            name: q.name.clone(),
-            kind: Kind::Quantity(qi),
-            causality: if output {
-                Causality::Output
-            } else {
-                Causality::Local
-            },
-            variability: Variability::Continuous,
-            initial: Some("calculated"),
-            dim: q.dim,
-            start: None,
-            min: None,
-            max: None,
-            description: q.description.clone(),
-            display: display_for(q.dim, false),
-            derivative_of: None,
-            state,
-        });
-    };
-    let input_names: HashSet<&str> = model.inputs.iter().map(|u| u.name.as_str()).collect();
-    let mut out_q: Vec<usize> = Vec::new();
-    for name in &model.outputs {
-        if let Some(qi) = model.quantities.iter().position(|q| &q.name == name)
-            && !out_q.contains(&qi)
-            && !input_names.contains(name.as_str())
-        {
-            out_q.push(qi);
-        }
-    }
-    for s in &model.states {
-        if is_coord(&s.name)
-            && let Some(qi) = model.quantities.iter().position(|q| q.name == s.name)
-            && !out_q.contains(&qi)
-        {
-            out_q.push(qi);
-        }
-    }
-    for &qi in &out_q {
-        push_quantity(
-            &mut vars,
-            &mut names,
-            &mut warnings,
-            &mut state_var,
-            qi,
-            true,
-        );
-    }
-    for (i, s) in model.states.iter().enumerate() {
-        if state_var[i] != usize::MAX {
-            continue;
-        }
-        let mut name = s.name.clone();
-        while names.contains(&name) {
-            name.push('_');
-        }
-        names.insert(name.clone());
-        state_var[i] = vars.len();
-        vars.push(Var {
-            name,
-            kind: Kind::State(i),
-            causality: Causality::Local,
-            variability: Variability::Continuous,
-            initial: Some("calculated"),
-            dim: s.unit.dim,
-            start: None,
-            min: None,
-            max: None,
-            description: match &s.kind {
-                StateKind::MuscleLength(m) => format!("internal length of {m}"),
-                StateKind::Activation(m) => format!("filtered contractile force of {m}"),
-                _ => "state".into(),
-            },
-            display: display_for(s.unit.dim, false),
-            derivative_of: None,
-            state: Some(i),
-        });
-    }
-    let mut deriv_var = Vec::new();
-    for (i, s) in model.states.iter().enumerate() {
-        let mut name = format!("der({})", vars[state_var[i]].name);
-        while names.contains(&name) {
-            name.push('_');
-        }
-        names.insert(name.clone());
-        deriv_var.push(vars.len());
-        vars.push(Var {
-            name,
-            kind: Kind::Derivative(i),
-            causality: Causality::Local,
-            variability: Variability::Continuous,
-            initial: Some("calculated"),
-            dim: s.unit.dim.div(Dim::TIME),
-            start: None,
-            min: None,
-            max: None,
-            description: format!("time derivative of {}", s.name),
-            display: display_for(s.unit.dim.div(Dim::TIME), false),
-            derivative_of: Some(state_var[i]),
-            state: None,
-        });
-    }
-    for qi in 0..model.quantities.len() {
-        if out_q.contains(&qi) || input_names.contains(model.quantities[qi].name.as_str()) {
-            continue;
-        }
-        push_quantity(
-            &mut vars,
-            &mut names,
-            &mut warnings,
-            &mut state_var,
-            qi,
-            false,
-        );
-    }
-    Vars {
-        vars,
-        state_var,
-        deriv_var,
-        input_var,
-        param_var,
-        start_var,
-        warnings,
-    }
+/// The parameters the signals of these inputs read: an input the host has
+/// not set plays its signal, so at initialization they act through it.
+fn signal_params(model: &Model, v: &Vars, l: &Leaves) -> Vec<usize> {
+    let signals: Vec<NodeId> = l.inputs.iter().map(|&u| model.inputs[u].signal).collect();
+    leaves(&model.dag, &signals)
+        .params
+        .iter()
+        .map(|&p| v.param_var[p])
+        .collect()
 }
 
 /// Dependencies for ModelStructure, as 0-based variable indices.
@@ -531,6 +587,7 @@ pub fn structure(model: &Model, v: &Vars) -> Structure {
         let l = leaves(&model.dag, &[model.states[i].start]);
         out.extend(l.params.iter().map(|&p| v.param_var[p]));
         out.extend(l.inputs.iter().map(|&u| v.input_var[u]));
+        out.extend(signal_params(model, v, &l));
         if depth < model.states.len() {
             for &s in &l.states {
                 if s != i {
@@ -548,6 +605,7 @@ pub fn structure(model: &Model, v: &Vars) -> Structure {
         let l = leaves(dag, roots);
         let mut out: BTreeSet<usize> = l.params.iter().map(|&p| v.param_var[p]).collect();
         out.extend(l.inputs.iter().map(|&u| v.input_var[u]));
+        out.extend(signal_params(model, v, &l));
         for &s in l.states.iter().chain(extra_states) {
             out.extend(start_of(model, v, s, memo, 0));
         }

@@ -20,6 +20,8 @@ use ode_solvers::continuous_output_model::ContinuousOutputModel;
 use ode_solvers::dop_shared::{IntegrationError, OutputType};
 use ode_solvers::{Dopri5, Rk4, System};
 use std::cell::{Cell, RefCell};
+use std::ops::Deref;
+use std::sync::Arc;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Method {
@@ -45,6 +47,9 @@ pub enum Inputs {
     Model,
     /// Constant values, held (an FMU master's inputs over a step).
     Held(Vec<f64>),
+    /// The experiment's signals, except the inputs given a value here,
+    /// which are held (an FMU whose master sets only some inputs).
+    Partly(Vec<Option<f64>>),
     /// A table (data file): rows of values at increasing times, linearly
     /// interpolated, or held from each row to the next when `hold`.
     Table {
@@ -118,7 +123,7 @@ impl Sys<'_> {
             _ => t,
         };
         fill_inputs(
-            self.ev,
+            &self.ev,
             &mut self.ws.borrow_mut(),
             self.inputs,
             self.static_u,
@@ -190,6 +195,14 @@ fn fill_inputs(
                 *ui = v.get(i).copied().unwrap_or(0.0);
             }
         }
+        Inputs::Partly(v) => {
+            ev.input_signals(ws, t, modes, u);
+            for (ui, vi) in u.iter_mut().zip(v) {
+                if let Some(x) = vi {
+                    *ui = *x;
+                }
+            }
+        }
         Inputs::Table { times, rows, hold } => table_at(times, rows, *hold, t, u),
     }
 }
@@ -247,10 +260,40 @@ impl System<f64, DVector<f64>> for Sys<'_> {
     }
 }
 
+/// The evaluator a stepper runs: borrowed for one simulation, or shared
+/// (an FMU instance keeps its stepper next to the model it shares).
+#[derive(Clone)]
+pub enum EvalRef<'e> {
+    Borrowed(&'e Evaluator),
+    Shared(Arc<Evaluator>),
+}
+
+impl Deref for EvalRef<'_> {
+    type Target = Evaluator;
+    fn deref(&self) -> &Evaluator {
+        match self {
+            EvalRef::Borrowed(e) => e,
+            EvalRef::Shared(e) => e,
+        }
+    }
+}
+
+impl<'e> From<&'e Evaluator> for EvalRef<'e> {
+    fn from(e: &'e Evaluator) -> EvalRef<'e> {
+        EvalRef::Borrowed(e)
+    }
+}
+
+impl From<Arc<Evaluator>> for EvalRef<'static> {
+    fn from(e: Arc<Evaluator>) -> EvalRef<'static> {
+        EvalRef::Shared(e)
+    }
+}
+
 /// A resumable integration: the state of a simulation between calls, as an
 /// FMU needs it, and the record of what happened, as `msk simulate` needs.
 pub struct Stepper<'e> {
-    ev: &'e Evaluator,
+    ev: EvalRef<'e>,
     ws: RefCell<Workspace>,
     t: f64,
     x: Vec<f64>,
@@ -266,16 +309,26 @@ pub struct Stepper<'e> {
     pub max_events: usize,
 }
 
+/// Dopri5's stiffness test (Hairer's: h times the local Lipschitz estimate
+/// above 3.25 fifteen times in a row) is run only every `n_stiff` accepted
+/// steps; this value means never. The test flags any stretch where the step
+/// is limited by stability rather than accuracy, which is the normal state
+/// of a damped model at rest (the muscles' fast modes set the step while
+/// nothing moves): the error control keeps such steps accurate, so they are
+/// only slower, and the step budget (`MaxNumStepReached`) still ends a
+/// simulation that is truly too stiff for an explicit method.
+const NO_STIFFNESS_TEST: u32 = u32::MAX;
+
 fn integration_error(e: IntegrationError) -> Error {
     match e {
         IntegrationError::MaxNumStepReached { x, n_step } => Error::msg(format!(
-            "simulation: more than {n_step} steps before t = {x:.6} s; loosen --rtol or check the model"
+            "simulation: more than {n_step} steps before t = {x:.6} s; loosen the tolerance or check the model"
         )),
         IntegrationError::StepSizeUnderflow { x } => Error::msg(format!(
             "simulation: step size underflow at t = {x:.6} s (the equations may be singular there)"
         )),
         IntegrationError::StiffnessDetected { x } => Error::msg(format!(
-            "simulation: the problem became stiff at t = {x:.6} s; an explicit method needs tiny steps (try --method rk4 --step 1e-4)"
+            "simulation: the problem became stiff at t = {x:.6} s; an explicit method needs tiny steps there"
         )),
     }
 }
@@ -284,13 +337,14 @@ impl<'e> Stepper<'e> {
     /// Starts a simulation at t0 from the model's start state (or `x0`),
     /// with the given parameter values (or the model's).
     pub fn new(
-        ev: &'e Evaluator,
+        ev: impl Into<EvalRef<'e>>,
         params: Option<&[f64]>,
         t0: f64,
         x0: Option<Vec<f64>>,
         inputs: Inputs,
         method: Method,
     ) -> Result<Stepper<'e>> {
+        let ev: EvalRef<'e> = ev.into();
         let ws = match params {
             Some(p) => ev.workspace_with(p),
             None => ev.workspace(),
@@ -301,7 +355,7 @@ impl<'e> Stepper<'e> {
             friction: vec![FrictionMode::Stuck; ev.model.frictions.len()],
         };
         let static_u = match inputs {
-            Inputs::Model if signals_are_static(ev) => {
+            Inputs::Model if signals_are_static(&ev) => {
                 let mut ws2 = ws.clone();
                 let mut u = vec![0.0; ev.model.inputs.len()];
                 ev.input_signals(&mut ws2, t0, &modes.switches, &mut u);
@@ -346,10 +400,10 @@ impl<'e> Stepper<'e> {
                 let mut u = Vec::new();
                 st.fill_u(t0, &mut u);
                 let m = st.modes.borrow().switches.clone();
-                ev.start_state(&mut st.ws.borrow_mut(), t0, &u, &m)
+                st.ev.start_state(&mut st.ws.borrow_mut(), t0, &u, &m)
             }
         };
-        if x.len() != ev.n_states() || x.iter().any(|v| !v.is_finite()) {
+        if x.len() != st.ev.n_states() || x.iter().any(|v| !v.is_finite()) {
             return Err(Error::msg(
                 "the start state is not finite (check the start values and parameters)",
             ));
@@ -374,7 +428,7 @@ impl<'e> Stepper<'e> {
         self.modes.borrow().clone()
     }
     pub fn evaluator(&self) -> &Evaluator {
-        self.ev
+        &self.ev
     }
     pub fn params(&self) -> Vec<f64> {
         self.ev.params(&self.ws.borrow()).to_vec()
@@ -401,6 +455,12 @@ impl<'e> Stepper<'e> {
     /// New parameter values between steps; modes are re-derived.
     pub fn set_params(&mut self, params: &[f64]) {
         self.ev.set_params(&mut self.ws.borrow_mut(), params);
+        // Signals that do not vary in time may still read parameters.
+        if let Some(u) = &mut self.static_u {
+            let m = self.modes.borrow().switches.clone();
+            self.ev
+                .input_signals(&mut self.ws.borrow_mut(), self.t, &m, u);
+        }
         self.init_modes();
     }
 
@@ -413,7 +473,7 @@ impl<'e> Stepper<'e> {
     fn fill_u(&self, t: f64, u: &mut Vec<f64>) {
         let m = self.modes.borrow().switches.clone();
         fill_inputs(
-            self.ev,
+            &self.ev,
             &mut self.ws.borrow_mut(),
             &self.inputs,
             &self.static_u,
@@ -615,7 +675,7 @@ impl<'e> Stepper<'e> {
                     span,
                     h0,
                     10_000_000,
-                    1000,
+                    NO_STIFFNESS_TEST,
                     OutputType::Continuous,
                 );
                 let r = solver.integrate_with_continuous_output_model(&mut com);
@@ -695,7 +755,7 @@ impl<'e> Stepper<'e> {
 
     fn sys<'s>(&'s self, rec: &'s Record) -> Sys<'s> {
         Sys {
-            ev: self.ev,
+            ev: &self.ev,
             ws: &self.ws,
             modes: &self.modes,
             inputs: &self.inputs,
@@ -921,7 +981,7 @@ impl<'e> Stepper<'e> {
     /// Everything recorded, as a solution that can be sampled anywhere.
     pub fn solution(&self) -> Solution<'_> {
         Solution {
-            ev: self.ev,
+            ev: &self.ev,
             segments: &self.segments,
             inputs: &self.inputs,
             static_u: &self.static_u,

@@ -4,8 +4,8 @@ Run by fmu/tests/python.rs (so `cargo test` runs it) as
     python interop.py CHECK DIR
 where DIR holds the FMUs (<model>.fmu) and the references written by msk's
 own simulator (<model>.ref.csv: time, then one column per output). CHECK is
-one of: validate, simulate, fmutool, fmisim. Exit status 0 on success; every
-failure is printed.
+one of: validate, calls, simulate, fmutool, fmisim. Exit status 0 on
+success; every failure is printed.
 """
 import csv
 import os
@@ -49,6 +49,36 @@ def check_validate(d):
             print("   ", p)
         bad += len(problems)
     return bad == 0
+
+
+def check_calls(d):
+    """Every FMI call fmpy makes in a run of each model returns fmi2OK, the
+    FMU logs nothing above OK, and writing every parameter's declared start
+    value back (fmpy's start_values) gives the same run bit for bit."""
+    import fmpy
+
+    ok = True
+    for m in MODELS:
+        path = os.path.join(d, m + ".fmu")
+        calls, logs = [], []
+
+        def log(env, name, status, category, message):
+            logs.append((status, category, message))
+
+        r = fmpy.simulate_fmu(path, stop_time=1.0, fmi_call_logger=calls.append, debug_logging=True, logger=log)
+        # A status must be OK; a pointer (fmi2Instantiate) is 0x...
+        results = [(c, c.rsplit(" -> ", 1)[1]) for c in calls if " -> " in c]
+        bad = [c for c, res in results if res != "OK" and not res.startswith("0x")]
+        problems = [l for l in logs if l[0] != 0]
+        md = fmpy.read_model_description(path)
+        starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter" and v.start is not None}
+        back = fmpy.simulate_fmu(path, stop_time=1.0, start_values=starts)
+        same = all(np.array_equal(r[n], back[n]) for n in r.dtype.names)
+        print(f"calls {m}: {len(calls)} FMI calls, {len(bad)} not OK, {len(problems)} log messages above OK; {len(starts)} start values written back: same run {same}")
+        for c in bad[:5] + problems[:5]:
+            print("   ", c)
+        ok &= not bad and not problems and same
+    return ok
 
 
 def elbow_input():
@@ -139,5 +169,5 @@ def check_fmisim(d):
 
 if __name__ == "__main__":
     check, d = sys.argv[1], sys.argv[2]
-    ok = {"validate": check_validate, "simulate": check_simulate, "fmutool": check_fmutool, "fmisim": check_fmisim}[check](d)
+    ok = {"validate": check_validate, "calls": check_calls, "simulate": check_simulate, "fmutool": check_fmutool, "fmisim": check_fmisim}[check](d)
     sys.exit(0 if ok else 1)

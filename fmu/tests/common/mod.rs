@@ -66,14 +66,18 @@ pub const MODELS: [&str; 5] = [
     "hill_classical.msk",
 ];
 
-/// The Python of the repository's venv (MSK_PYTHON, set by .ci/test), or
-/// .venv/bin/python when present. None: the caller prints why it skips.
-pub fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("MSK_PYTHON") {
-        let p = PathBuf::from(p);
-        assert!(p.is_file(), "MSK_PYTHON={} does not exist", p.display());
-        return Some(p);
-    }
-    let venv = root().join(".venv/bin/python");
-    venv.is_file().then_some(venv)
+/// The Python of the repository's venv with fmpy: MSK_PYTHON (set by
+/// .ci/test), or .venv/bin/python. The tests that need it are ignored by
+/// default (`#[ignore = "needs fmpy"]`); run with `--include-ignored`, they
+/// fail when it is missing.
+pub fn python() -> PathBuf {
+    let p = std::env::var_os("MSK_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"));
+    assert!(
+        p.is_file(),
+        "no Python at {} (set MSK_PYTHON, or run .ci/setup to make .venv)",
+        p.display()
+    );
+    p
 }
