@@ -923,8 +923,8 @@ fn a_given_rest_that_is_no_equilibrium_is_refused() {
         rest: vec!["theta=1rad".into()],
         ..Options::default()
     };
-    let src = Source::new("torqued.msk".to_string(), TORQUED.to_string());
-    let e = analyse_source(&src, &opts).expect_err("refused");
+    let session = Session::from_text("torqued.msk", TORQUED.to_string()).expect("parses");
+    let e = ident::analyse(&session, &opts).expect_err("refused");
     let msg = e.render();
     assert!(msg.contains("not an equilibrium"), "{msg}");
     assert!(msg.contains("theta"), "{msg}");

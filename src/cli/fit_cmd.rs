@@ -342,7 +342,7 @@ fn show_progress(a: &FitArgs) -> bool {
     !a.json && std::io::stderr().is_terminal()
 }
 
-fn read_source(p: &Path) -> Result<Arc<Source>> {
+fn read_source(p: &Path) -> Result<std::sync::Arc<crate::diag::Source>> {
     super::inproc::read_model(p)
 }
 

@@ -5,7 +5,7 @@
 
 use super::fit_cmd::{self, FitArgs};
 use super::{ModelArgs, stdout};
-use crate::diag::{Error, Result, Source};
+use crate::diag::{Error, Result};
 use crate::ident::{self, Options};
 use clap::{Args, Parser};
 use std::path::PathBuf;
@@ -77,13 +77,11 @@ fn practical(a: &IdentArgs, report: &ident::Report) -> Result<ident::practical::
     let fa = FitLine::try_parse_from(&argv)
         .map_err(|e| Error::msg(format!("ident --data: {e}")))?
         .fit;
-    let text = std::fs::read_to_string(&a.model.file)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", a.model.file.display())))?;
-    let source = Source::new(a.model.file.display().to_string(), text);
-    let specs = fit_cmd::trial_specs(&fa, &source)?;
+    let session = crate::session::Session::new(super::inproc::read_model(&a.model.file)?)?;
+    let specs = fit_cmd::trial_specs(&fa, &session)?;
     let opts = fit_cmd::fit_options(&fa)?;
     let names: Vec<String> = report.params.iter().map(|p| p.name.clone()).collect();
-    ident::practical::analyse(&source, &specs, &opts, &names)
+    ident::practical::analyse(&session, &specs, &opts, &names)
 }
 
 pub fn run(a: &IdentArgs) -> Result<()> {

@@ -4,10 +4,10 @@
 //! 95 % interval from the Fisher matrix at the fit, so that a user sees
 //! what the data pin down beside what the model structure allows.
 
-use crate::diag::{Result, Source};
+use crate::diag::Result;
+use crate::session::Session;
 use crate::fit::{FitOptions, Problem, Seeds, TrialSpec};
 use serde::Serialize;
-use std::sync::Arc;
 
 /// One parameter on the data.
 #[derive(Clone, Debug, Serialize)]
@@ -32,7 +32,7 @@ pub struct Practical {
 
 /// Fits `estimate` (the structural analysis's parameters) to the trials.
 pub fn analyse(
-    source: &Arc<Source>,
+    session: &Session,
     specs: &[TrialSpec],
     opts: &FitOptions,
     estimate: &[String],
@@ -41,7 +41,7 @@ pub fn analyse(
         estimate: Some(estimate.to_vec()),
         ..opts.clone()
     };
-    let pb = Problem::new(source, specs, &opts)?;
+    let pb = Problem::new(session, specs, &opts)?;
     // The model's values first (the thesis's "earlier results").
     let start = pb.seeds(&Seeds::Thesis).swap_remove(0);
     let res = pb.fit(&FitOptions {
