@@ -99,8 +99,10 @@ fn initial_attributes_are_what_the_runtime_does() {
         // Exact: start values keep their declared values whatever the
         // parameters are set to, and states start there; parameters keep
         // theirs whatever the start values are.
-        let (starts, plain): (Vec<_>, Vec<_>) =
-            params.iter().partition(|v| v.name.ends_with(".start"));
+        let (starts, plain): (Vec<&host::Variable>, Vec<&host::Variable>) = params
+            .iter()
+            .copied()
+            .partition(|v| v.name.ends_with(".start"));
         for (moved_set, kept) in [(&plain, &starts), (&starts, &plain)] {
             let i = in_init(&fmu);
             for o in moved_set.iter() {

@@ -5,8 +5,8 @@
 //! what the data pin down beside what the model structure allows.
 
 use crate::diag::Result;
-use crate::session::Session;
 use crate::fit::{FitOptions, Problem, Seeds, TrialSpec};
+use crate::session::Session;
 use serde::Serialize;
 
 /// One parameter on the data.
