@@ -125,7 +125,7 @@ impl Sys<'_> {
             _ => t,
         };
         fill_inputs(
-            &self.ev,
+            self.ev,
             &mut self.ws.borrow_mut(),
             self.inputs,
             self.static_u,
