@@ -379,7 +379,10 @@ fn worst_against_simulator(
     let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, Method::default()).unwrap();
     let times = msk::sim::grid(0.0, 1.0, 0.005);
     st.advance_to(1.0).unwrap();
-    let sim = st.solution().sample(&times, std::slice::from_ref(&state.name)).unwrap();
+    let sim = st
+        .solution()
+        .sample(&times, std::slice::from_ref(&state.name))
+        .unwrap();
     rows.iter()
         .zip(&sim)
         .map(|(a, b)| (a[0] - b[0]).abs())

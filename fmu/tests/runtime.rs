@@ -529,20 +529,29 @@ fn every_misuse_returns_error_with_a_message() {
     assert_eq!(i.enter_initialization_mode(), OK);
     let s = unsafe { (api.get_real)(i.c, std::ptr::null(), 2, std::ptr::null_mut()) };
     expect_error(&i, s, "GetReal with null arrays", "null", &mut statuses);
-    for (s, what) in [
-        (
-            unsafe { (api.get_integer)(i.c, &0, 1, &mut 0) },
-            "GetInteger",
-        ),
-        (unsafe { (api.set_boolean)(i.c, &0, 1, &1) }, "SetBoolean"),
-        (
-            unsafe { (api.get_string)(i.c, &0, 1, &mut std::ptr::null()) },
-            "GetString",
-        ),
-    ] {
-        expect_error(&i, s, what, "unknown value reference", &mut statuses);
-        assert_eq!(i.enter_initialization_mode(), OK);
-    }
+    // Each call is made and checked in turn: a refused call leaves the
+    // instance usable, so its message must be read before the next call.
+    let s = unsafe { (api.get_integer)(i.c, &0, 1, &mut 0) };
+    expect_error(
+        &i,
+        s,
+        "GetInteger",
+        "unknown value reference",
+        &mut statuses,
+    );
+    assert_eq!(i.enter_initialization_mode(), OK);
+    let s = unsafe { (api.set_boolean)(i.c, &0, 1, &1) };
+    expect_error(
+        &i,
+        s,
+        "SetBoolean",
+        "unknown value reference",
+        &mut statuses,
+    );
+    assert_eq!(i.enter_initialization_mode(), OK);
+    let s = unsafe { (api.get_string)(i.c, &0, 1, &mut std::ptr::null()) };
+    expect_error(&i, s, "GetString", "unknown value reference", &mut statuses);
+    assert_eq!(i.enter_initialization_mode(), OK);
     assert_eq!(
         unsafe { (api.get_integer)(i.c, std::ptr::null(), 0, std::ptr::null_mut()) },
         OK,
