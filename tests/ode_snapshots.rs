@@ -41,11 +41,16 @@ fn double_pendulum() {
         &["models/double_pendulum.msk"],
         expect_file!["snapshots/double_pendulum.ode"],
     );
-    // README: the corrected coupling term of the mass matrix.
-    assert!(
-        text.contains("M[0,1] = L_a m_b b cos(theta_a - theta_b)"),
-        "{text}"
-    );
+    // README: the corrected coupling term of the mass matrix,
+    // L_a m_b b cos(theta_a - theta_b), printed through shared terms.
+    for line in [
+        "v3 = theta_a - theta_b",
+        "v4 = L_a * m_b",
+        "v5 = v4 * b",
+        "M[0,1] = v5 * cos(v3)",
+    ] {
+        assert!(text.contains(line), "`{line}` missing:\n{text}");
+    }
 }
 
 #[test]
