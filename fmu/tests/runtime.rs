@@ -531,6 +531,7 @@ fn every_misuse_returns_error_with_a_message() {
     expect_error(&i, s, "GetReal with null arrays", "null", &mut statuses);
     // Each call is made and checked in turn: a refused call leaves the
     // instance usable, so its message must be read before the next call.
+    assert_eq!(i.enter_initialization_mode(), OK);
     let s = unsafe { (api.get_integer)(i.c, &0, 1, &mut 0) };
     expect_error(
         &i,
