@@ -264,7 +264,7 @@ pub fn documentation(res: &Resource, v: &Vars) -> String {
     );
     let _ = writeln!(
         h,
-        "<p>Integration: Dopri5 with event location at every switch, rtol {} and atol {} (a master's tolerance replaces rtol, with atol = rtol/100); inputs are held over each communication step. Default experiment: 0 to {} s, step {} s.</p>",
+        "<p>Integration: Dopri5 with event location at every switch, rtol {} and atol {} (a master's tolerance replaces rtol, with atol = rtol/100); an input the host sets is held over each communication step; an input it has never set follows the experiment's signal. Default experiment: 0 to {} s, step {} s.</p>",
         res.settings.rtol, res.settings.atol, res.settings.stop_time, res.settings.step_size
     );
     h.push_str("<h2>Variables</h2>\n<table>\n<tr><th>vr</th><th>name</th><th>causality</th><th>variability</th><th>unit</th><th>start</th><th>min</th><th>max</th><th>description</th></tr>\n");
