@@ -28,14 +28,20 @@ fn data_dir(cx: &Ctx) -> Result<PathBuf> {
 
 /// Rows of a CSV file after its header, comment lines skipped.
 fn rows(path: &Path) -> Result<Vec<Vec<String>>> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::msg(format!("{}: cannot read: {e}", path.display())))?;
-    Ok(text
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .skip(1)
-        .map(|l| l.split(',').map(|s| s.trim().to_string()).collect())
-        .collect())
+    let err = |e: csv::Error| Error::msg(format!("{}: {e}", path.display()));
+    let mut reader = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_path(path)
+        .map_err(err)?;
+    reader
+        .records()
+        .map(|r| {
+            r.map(|r| r.iter().map(str::to_string).collect())
+                .map_err(err)
+        })
+        .collect()
 }
 
 fn num(r: &[String], i: usize) -> Result<f64> {
@@ -46,7 +52,6 @@ fn num(r: &[String], i: usize) -> Result<f64> {
 
 pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
     let dir = data_dir(cx)?;
-    let rig_rows = rows(&dir.join("rig.csv"))?;
     let mut sec = Section::new("");
     sec.text(
         "Isometric MVC (thesis chapter 6): `msk mvc` turns each force-plate reading into the hand force \
@@ -56,48 +61,77 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
          (Fig 2.7) is fitted to each table and declared in the model (`msk mvc --fit sarcomere --write`). \
          Rows the model cannot explain are flagged.",
     );
+    let n_flags = mvc_tables(cx, &dir, &mut sec)?;
+    fes_section(cx, &dir, &mut sec)?;
+    Ok(Outcome {
+        section: sec,
+        summary: format!("5 subjects x 2 directions, {n_flags} flagged rows, FES P1 and P3"),
+        error: None,
+    })
+}
+
+/// One subject's MVC table in one direction, with the thesis's rig.
+fn mvc_analysis(
+    cx: &Ctx,
+    dir: &Path,
+    rig_rows: &[Vec<String>],
+    s: &str,
+    d: Direction,
+) -> Result<mvc::Analysis> {
+    let c = cx.session.variant(Some(s), None, &[])?;
+    let r = rig_rows
+        .iter()
+        .find(|r| r.first().is_some_and(|x| x == s) && r.get(1).is_some_and(|x| x == d.name()))
+        .ok_or_else(|| Error::msg(format!("rig.csv has no row for {s} {}", d.name())))?;
+    let rig = Rig {
+        d_load: num(r, 2)? * 1e-3,
+        d_cross_a: num(r, 3)? * 1e-3,
+        d_cross_b: mvc::D_CROSS_B,
+    };
+    let data = mvc::read_csv(&dir.join(format!("{}_{}.csv", s.to_lowercase(), d.name())))?;
+    let mut opts = mvc::Options::new(d, rig);
+    opts.angle_sd = 1.87f64.to_radians();
+    opts.fit = Some(CurveKind::Sarcomere);
+    mvc::analyse(&c, &data, &opts)
+}
+
+/// The summary row of one analysis.
+fn mvc_row(s: &str, d: Direction, an: &mvc::Analysis) -> Vec<String> {
+    let fit = an.fit.as_ref();
+    let (lo, hi) = an
+        .rows
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r.length_m), b.max(r.length_m))
+        });
+    vec![
+        s.to_string(),
+        format!("{} ({})", d.name(), an.muscle),
+        format!("{:.3} .. {:.3}", lo, hi),
+        format!("{:.0}", an.max_force_n),
+        fit.map(|f| mvc::estimate_text(f.f_max_n, f.f_max_sd_n, 0))
+            .unwrap_or_default(),
+        fit.map(mvc::CurveFit::optimal_text).unwrap_or_default(),
+        fit.map(|f| format!("{:.2} ({} rows)", f.chi2, f.rows.len()))
+            .unwrap_or_default(),
+    ]
+}
+
+/// Every subject's MVC tables: CSVs, plots, the summary table and the
+/// flagged rows; returns how many rows were flagged.
+fn mvc_tables(cx: &Ctx, dir: &Path, sec: &mut Section) -> Result<usize> {
+    let rig_rows = rows(&dir.join("rig.csv"))?;
     let mut table = Vec::new();
     let mut flags = Vec::new();
-    let mut n_flags = 0;
+    std::fs::create_dir_all(cx.out.join("mvc"))
+        .map_err(|e| Error::msg(format!("cannot create mvc folder: {e}")))?;
     for s in ["P1", "P2", "P3", "P6", "P7"] {
-        let c = cx.session.variant(Some(s), None, &[])?;
         let mut panels = Vec::new();
         for d in [Direction::Flexion, Direction::Extension] {
-            let r = rig_rows
-                .iter()
-                .find(|r| r[0] == s && r[1] == d.name())
-                .ok_or_else(|| Error::msg(format!("rig.csv has no row for {s} {}", d.name())))?;
-            let rig = Rig {
-                d_load: num(r, 2)? * 1e-3,
-                d_cross_a: num(r, 3)? * 1e-3,
-                d_cross_b: mvc::D_CROSS_B,
-            };
-            let data = mvc::read_csv(&dir.join(format!("{}_{}.csv", s.to_lowercase(), d.name())))?;
-            let mut opts = mvc::Options::new(d, rig);
-            opts.angle_sd = 1.87f64.to_radians();
-            opts.fit = Some(CurveKind::Sarcomere);
-            let an = mvc::analyse(&c, &data, &opts)?;
-            let fit = an.fit.as_ref();
-            let (lo, hi) = an
-                .rows
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
-                    (a.min(r.length_m), b.max(r.length_m))
-                });
-            table.push(vec![
-                s.to_string(),
-                format!("{} ({})", d.name(), an.muscle),
-                format!("{:.3} .. {:.3}", lo, hi),
-                format!("{:.0}", an.max_force_n),
-                fit.map(|f| mvc::estimate_text(f.f_max_n, f.f_max_sd_n, 0))
-                    .unwrap_or_default(),
-                fit.map(mvc::CurveFit::optimal_text).unwrap_or_default(),
-                fit.map(|f| format!("{:.2} ({} rows)", f.chi2, f.rows.len()))
-                    .unwrap_or_default(),
-            ]);
+            let an = mvc_analysis(cx, dir, &rig_rows, s, d)?;
+            table.push(mvc_row(s, d, &an));
             for r in &an.rows {
                 for f in &r.flags {
-                    n_flags += 1;
                     flags.push(format!(
                         "{s} {} at {:.1} deg: {}: {}",
                         d.name(),
@@ -108,8 +142,6 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
                 }
             }
             let csv = format!("mvc/{}_{}.csv", s.to_lowercase(), d.name());
-            std::fs::create_dir_all(cx.out.join("mvc"))
-                .map_err(|e| Error::msg(format!("cannot create mvc folder: {e}")))?;
             crate::report::write_file(&cx.out.join(&csv), &an.csv())?;
             panels.extend(super::mvc_plot::analysis_panels(&an, s));
         }
@@ -124,25 +156,102 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
         );
     }
     sec.table(
-        vec![
-            "subject".into(),
-            "direction (muscle)".into(),
-            "length range (m)".into(),
-            "max F_ce (N)".into(),
-            "fitted F_max (N)".into(),
-            "optimal length (mm)".into(),
-            "chi^2 (rows)".into(),
-        ],
+        [
+            "subject",
+            "direction (muscle)",
+            "length range (m)",
+            "max F_ce (N)",
+            "fitted F_max (N)",
+            "optimal length (mm)",
+            "chi^2 (rows)",
+        ]
+        .map(String::from)
+        .to_vec(),
         table,
     );
+    let n_flags = flags.len();
     if flags.is_empty() {
         sec.text("No row was flagged.");
     } else {
         sec.text("Rows the model does not explain:");
         sec.list(flags);
     }
-    // FES (thesis chapter 7).
-    let fes_rows = rows(&dir.join("fes.csv"))?;
+    Ok(n_flags)
+}
+
+/// The FES options of one row of fes.csv (Tables 7.4-7.5 and the thesis's
+/// fitted scale and simulated angles).
+fn fes_options(r: &[String]) -> Result<fes::Options> {
+    let mut opts = fes::Options {
+        isometric: Some(fes::Isometric {
+            angle: num(r, 3)?.to_radians(),
+            measured: num(r, 4)?,
+            measured_sd: num(r, 5)?,
+            rig: Rig {
+                d_load: num(r, 8)? * 1e-3,
+                d_cross_a: num(r, 9)? * 1e-3,
+                d_cross_b: mvc::D_CROSS_B,
+            },
+        }),
+        measured: Some(fes::Measured {
+            start: num(r, 10)?.to_radians(),
+            start_sd: num(r, 11)?.to_radians(),
+            steady: num(r, 12)?.to_radians(),
+            steady_sd: num(r, 13)?.to_radians(),
+        }),
+        ..fes::Options::default()
+    };
+    let thesis_scale = num(r, 15)?;
+    opts.compare = vec![(
+        format!("the thesis's fitted scale {thesis_scale}"),
+        thesis_scale,
+    )];
+    // The thesis's own simulated angles (an empty cell: not printed).
+    for (scale, col) in [(1.0, 16), (thesis_scale, 17)] {
+        if r.get(col).is_some_and(|c| !c.is_empty()) {
+            opts.thesis.push((scale, num(r, col)?.to_radians()));
+        }
+    }
+    Ok(opts)
+}
+
+/// The FES summary row of one subject.
+fn fes_row(r: &[String], rep: &fes::FesReport) -> Vec<String> {
+    let cell = |i: usize| r.get(i).cloned().unwrap_or_default();
+    let pred = |i: usize| {
+        rep.predictions
+            .get(i)
+            .map(|p| format!("{:.1}", p.steady_deg))
+            .unwrap_or_default()
+    };
+    vec![
+        cell(0),
+        pred(0),
+        format!("{:.1} N: {}", rep.experiment_force_n, pred(1)),
+        rep.isometric
+            .as_ref()
+            .map(|i| format!("{:.1} N: {}", i.force_n, pred(2)))
+            .unwrap_or_default(),
+        format!("{} +- {}", cell(12), cell(13)),
+        rep.fit_steady
+            .as_ref()
+            .map(|f| format!("{:.3} ({:.3} .. {:.3})", f.scale, f.ci95[0], f.ci95[1]))
+            .unwrap_or_default(),
+        rep.fit_flexion
+            .as_ref()
+            .map(|f| format!("{:.3}", f.scale))
+            .unwrap_or_default(),
+        cell(15),
+        rep.thesis_simulated
+            .iter()
+            .map(|t| format!("{:.3}: {} (msk {:.1})", t.scale, t.thesis_deg, t.msk_deg))
+            .collect::<Vec<_>>()
+            .join("; "),
+    ]
+}
+
+/// FES (thesis chapter 7): each subject of fes.csv simulated and fitted.
+fn fes_section(cx: &Ctx, dir: &Path, sec: &mut Section) -> Result<()> {
     sec.text(
         "FES (thesis chapter 7): `msk fes` simulates the FES flexion experiment of the model \
          (`fes_p1`, `fes_p3`: upper-arm tilt 54 deg and 60 deg, re-measured arm mass, start at the measured \
@@ -150,42 +259,14 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
          the measured one (Table 7.5).",
     );
     let mut fes_table = Vec::new();
-    for r in &fes_rows {
-        let s = r[0].as_str();
+    for r in &rows(&dir.join("fes.csv"))? {
+        let s = r
+            .first()
+            .ok_or_else(|| Error::msg("fes.csv: a row without a subject"))?;
         let c = cx
             .session
             .variant(Some(s), Some(&format!("fes_{}", s.to_lowercase())), &[])?;
-        let mut opts = fes::Options {
-            isometric: Some(fes::Isometric {
-                angle: num(r, 3)?.to_radians(),
-                measured: num(r, 4)?,
-                measured_sd: num(r, 5)?,
-                rig: Rig {
-                    d_load: num(r, 8)? * 1e-3,
-                    d_cross_a: num(r, 9)? * 1e-3,
-                    d_cross_b: mvc::D_CROSS_B,
-                },
-            }),
-            measured: Some(fes::Measured {
-                start: num(r, 10)?.to_radians(),
-                start_sd: num(r, 11)?.to_radians(),
-                steady: num(r, 12)?.to_radians(),
-                steady_sd: num(r, 13)?.to_radians(),
-            }),
-            ..fes::Options::default()
-        };
-        let thesis_scale = num(r, 15)?;
-        opts.compare = vec![(
-            format!("the thesis's fitted scale {thesis_scale}"),
-            thesis_scale,
-        )];
-        // The thesis's own simulated angles (an empty cell: not printed).
-        for (scale, col) in [(1.0, 16), (thesis_scale, 17)] {
-            if r.get(col).is_some_and(|c| !c.is_empty()) {
-                opts.thesis.push((scale, num(r, col)?.to_radians()));
-            }
-        }
-        let rep = fes::run(&c, &opts)?;
+        let rep = fes::run(&c, &fes_options(r)?)?;
         let file = format!("plots/fes_{}.svg", s.to_lowercase());
         plot::write_svg(&cx.out.join(&file), &[super::mvc_plot::fes_panel(&rep)])?;
         sec.code(rep.text());
@@ -193,49 +274,22 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
             file,
             format!("{s}: simulated FES elbow flexion; dashed: the measured angles of Table 7.5."),
         );
-        let pred = |i: usize| {
-            rep.predictions
-                .get(i)
-                .map(|p| format!("{:.1}", p.steady_deg))
-                .unwrap_or_default()
-        };
-        fes_table.push(vec![
-            s.to_string(),
-            pred(0),
-            format!("{:.1} N: {}", rep.experiment_force_n, pred(1)),
-            rep.isometric
-                .as_ref()
-                .map(|i| format!("{:.1} N: {}", i.force_n, pred(2)))
-                .unwrap_or_default(),
-            format!("{} +- {}", r[12], r[13]),
-            rep.fit_steady
-                .as_ref()
-                .map(|f| format!("{:.3} ({:.3} .. {:.3})", f.scale, f.ci95[0], f.ci95[1]))
-                .unwrap_or_default(),
-            rep.fit_flexion
-                .as_ref()
-                .map(|f| format!("{:.3}", f.scale))
-                .unwrap_or_default(),
-            r[15].clone(),
-            rep.thesis_simulated
-                .iter()
-                .map(|t| format!("{:.3}: {} (msk {:.1})", t.scale, t.thesis_deg, t.msk_deg))
-                .collect::<Vec<_>>()
-                .join("; "),
-        ]);
+        fes_table.push(fes_row(r, &rep));
     }
     sec.table(
-        vec![
-            "subject".into(),
-            "passive (deg)".into(),
-            "Table 7.4 force (deg)".into(),
-            "Eqn 6.10 force (deg)".into(),
-            "measured (deg)".into(),
-            "scale to measured angle".into(),
-            "scale to measured flexion".into(),
-            "thesis scale".into(),
-            "thesis simulated, scale: deg (msk)".into(),
-        ],
+        [
+            "subject",
+            "passive (deg)",
+            "Table 7.4 force (deg)",
+            "Eqn 6.10 force (deg)",
+            "measured (deg)",
+            "scale to measured angle",
+            "scale to measured flexion",
+            "thesis scale",
+            "thesis simulated, scale: deg (msk)",
+        ]
+        .map(String::from)
+        .to_vec(),
         fes_table,
     );
     sec.text(
@@ -245,9 +299,5 @@ pub fn mvc_step(cx: &mut Ctx) -> Result<Outcome> {
          (J about doubled) or reading at 8 s instead of 10 s moves it by under 0.1 deg (tests/mvc.rs). The \
          thesis does not print the moments of its simulation, so the rest of the gap is not established here.",
     );
-    Ok(Outcome {
-        section: sec,
-        summary: format!("5 subjects x 2 directions, {n_flags} flagged rows, FES P1 and P3"),
-        error: None,
-    })
+    Ok(())
 }

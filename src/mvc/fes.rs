@@ -305,110 +305,20 @@ fn check_in_range(m: &crate::ir::Model, tr: &[(f64, f64)]) -> Result<()> {
 
 /// Runs the FES report for a model compiled with its FES experiment.
 pub fn run(c: &Compiled, opts: &Options) -> Result<FesReport> {
-    if let Some(ms) = &opts.measured
-        && !(ms.start_sd >= 0.0 && ms.steady_sd > 0.0)
-    {
-        return Err(Error::msg(
-            "the measured angles' standard deviations must be positive (the steady one weighs the fit)",
-        ));
-    }
-    if let Some(iso) = &opts.isometric
-        && (iso.measured_sd.is_nan() || iso.measured_sd < 0.0)
-    {
-        return Err(Error::msg(
-            "the isometric force's standard deviation must not be negative",
-        ));
-    }
+    check_options(opts)?;
     let sim = Simulator::new(c, opts)?;
     let m = &c.model;
     let param = |name: &str| m.param_index(name).map(|i| m.params[i].value);
     let f_exp = sim.force();
-    let start = m
-        .states
-        .first()
-        .map(|s| {
-            let p = m.param_values();
-            m.dag.eval(
-                s.start,
-                &crate::ir::expr::Leaves {
-                    params: &p,
-                    states: &[],
-                    inputs: &[],
-                    time: 0.0,
-                    modes: &[],
-                },
-            )
-        })
-        .ok_or_else(|| Error::msg("the model has no coordinate"))?;
-    // The contractile input the force drives: the muscle of that input.
-    let muscle = m
-        .inputs
-        .iter()
-        .find_map(|u| match &u.kind {
-            crate::ir::InputKind::Contractile(mu) => Some(mu.clone()),
-            _ => None,
-        })
-        .unwrap_or_default();
-    let isometric = match &opts.isometric {
-        Some(iso) => {
-            let g = Geometry::new(c, None, None, Direction::Flexion, iso.angle)?;
-            let (r, _) = g.at(iso.angle);
-            let (lo, hi) = g.range;
-            if iso.angle < lo || iso.angle > hi || r.is_nan() || r >= -1e-9 * g.max_arm() {
-                return Err(Error::msg(format!(
-                    "isometric angle {:.1} deg: the moment arm of `{}` there is {:.3} mm (range {:.0} .. {:.0} deg); F_ce = M / r needs a flexing moment arm",
-                    iso.angle.to_degrees(),
-                    g.muscle,
-                    r * 1e3,
-                    lo.to_degrees(),
-                    hi.to_degrees()
-                )));
-            }
-            let ratio = iso.rig.d_cross_b / iso.rig.d_cross_a;
-            let load = iso.measured * ratio;
-            let moment = -load * iso.rig.d_load;
-            Some(IsometricForce {
-                angle_deg: iso.angle.to_degrees(),
-                measured_n: iso.measured,
-                load_n: load,
-                moment_nm: moment,
-                moment_arm_m: r,
-                force_n: moment / r.abs(),
-                force_sd_n: ratio * iso.rig.d_load / r.abs() * iso.measured_sd,
-            })
-        }
-        None => None,
-    };
+    let start = start_angle(m)?;
+    let isometric = opts
+        .isometric
+        .as_ref()
+        .map(|iso| isometric_force(c, iso))
+        .transpose()?;
     let times = sim::grid(0.0, sim.t_end(), opts.dt);
-    let predict = |label: String, scale: f64, force: Option<f64>| -> Result<Prediction> {
-        let th = sim.theta(scale, force, &times)?;
-        let end = *th.last().unwrap_or(&start);
-        let t_back = sim.t_end() - 1.0;
-        let before = times
-            .iter()
-            .zip(&th)
-            .rfind(|(t, _)| **t <= t_back)
-            .map(|(_, v)| *v)
-            .unwrap_or(start);
-        let change = end - start;
-        let t90 = if change.abs() > 1e-9 {
-            times
-                .iter()
-                .zip(&th)
-                .find(|(_, v)| (**v - start) / change >= 0.9)
-                .map(|(t, _)| *t)
-        } else {
-            None
-        };
-        Ok(Prediction {
-            label,
-            force_n: scale * force.unwrap_or(f_exp),
-            scale,
-            steady_deg: end.to_degrees(),
-            settled: (end - before).abs().to_degrees() < 0.2,
-            t90_s: t90,
-            theta_deg: th.iter().map(|v| v.to_degrees()).collect(),
-        })
+    let predict = |label: String, scale: f64, force: Option<f64>| {
+        predict(&sim, &times, start, label, scale, force)
     };
     let mut predictions = vec![
         predict("passive (no stimulation)".into(), 0.0, None)?,
@@ -431,112 +341,31 @@ pub fn run(c: &Compiled, opts: &Options) -> Result<FesReport> {
     for (label, s) in &opts.compare {
         predictions.push(predict(label.clone(), *s, None)?);
     }
-    let fit_steady = match &opts.measured {
-        Some(ms) if ms.steady_sd > 0.0 => {
-            let resid = |s: f64| -> Option<Vec<f64>> {
-                sim.steady(s, None)
-                    .ok()
-                    .map(|th| vec![(th - ms.steady) / ms.steady_sd])
-            };
-            let (s, ci, _) = fit_scale(&resid, 0.1, true, "the measured steady angle")?;
-            let steady = sim.steady(s, None)?;
-            predictions.push(predict(
-                format!("scale fitted to the measured steady angle ({s:.3})"),
-                s,
-                None,
-            )?);
-            Some(ScaleFit {
-                scale: s,
-                ci95: ci,
-                force_n: s * f_exp,
-                steady_deg: steady.to_degrees(),
-                rmse_deg: None,
-                points: 1,
-            })
-        }
-        _ => None,
-    };
+    let measured = opts.measured.filter(|ms| ms.steady_sd > 0.0);
+    let fit_steady = measured.map(|ms| fit_steady(&sim, &ms)).transpose()?;
+    if let Some(f) = &fit_steady {
+        predictions.push(predict(
+            format!("scale fitted to the measured steady angle ({:.3})", f.scale),
+            f.scale,
+            None,
+        )?);
+    }
     // The thesis matched the FES-induced flexion (start minus stimulated
     // angle); here it is taken from the model's own passive rest angle.
     let passive = predictions[0].steady_deg.to_radians();
-    let fit_flexion = match &opts.measured {
-        Some(ms) if ms.steady_sd > 0.0 && ms.start.is_finite() => {
-            let target = passive - (ms.start - ms.steady);
-            let sd = (ms.steady_sd.powi(2) + ms.start_sd.powi(2)).sqrt();
-            let resid = |s: f64| -> Option<Vec<f64>> {
-                sim.steady(s, None).ok().map(|th| vec![(th - target) / sd])
-            };
-            let (s, ci, _) = fit_scale(&resid, 0.1, true, "the measured flexion")?;
-            let steady = sim.steady(s, None)?;
-            Some(ScaleFit {
-                scale: s,
-                ci95: ci,
-                force_n: s * f_exp,
-                steady_deg: steady.to_degrees(),
-                rmse_deg: None,
-                points: 1,
-            })
-        }
-        _ => None,
-    };
+    let fit_flexion = measured
+        .filter(|ms| ms.start.is_finite())
+        .map(|ms| fit_flexion(&sim, &ms, passive))
+        .transpose()?;
     let fit_trajectory = match &opts.trajectory {
-        Some(tr) if !tr.is_empty() => {
-            let ts: Vec<f64> = tr.iter().map(|p| p.0).collect();
-            if ts.windows(2).any(|w| w[1] < w[0]) || ts[0] < 0.0 {
-                return Err(Error::msg(
-                    "the trajectory's times must start at or after 0 s and increase",
-                ));
-            }
-            check_in_range(m, tr)?;
-            let resid = |s: f64| -> Option<Vec<f64>> {
-                let th = sim.theta(s, None, &ts).ok()?;
-                Some(th.iter().zip(tr).map(|(a, b)| a - b.1).collect())
-            };
-            let (s, ci, fit) = fit_scale(&resid, 0.1, false, "the trajectory")?;
-            // A model that follows the data worse than their mean does (R^2
-            // below 0) has not been fitted to them: report that, not a scale.
-            let rmse = (fit.sse / fit.n as f64).sqrt();
-            let n = tr.len() as f64;
-            let mean = tr.iter().map(|p| p.1).sum::<f64>() / n;
-            let spread = (tr.iter().map(|p| (p.1 - mean).powi(2)).sum::<f64>() / n).sqrt();
-            if rmse > spread {
-                return Err(Error::msg(format!(
-                    "the trajectory: fit failed: the best scale ({s:.3}) leaves an rms residual of {:.2} deg, more than the data's own spread about their mean ({:.2} deg): the model cannot follow them; check the units of the data",
-                    rmse.to_degrees(),
-                    spread.to_degrees()
-                )));
-            }
-            let steady = sim.steady(s, None)?;
-            Some(ScaleFit {
-                scale: s,
-                ci95: ci,
-                force_n: s * f_exp,
-                steady_deg: steady.to_degrees(),
-                rmse_deg: Some((fit.sse / fit.n as f64).sqrt().to_degrees()),
-                points: fit.n,
-            })
-        }
+        Some(tr) if !tr.is_empty() => Some(fit_trajectory(&sim, m, tr)?),
         _ => None,
     };
-    let mut thesis_simulated = Vec::new();
-    for &(scale, angle) in &opts.thesis {
-        if !(scale.is_finite() && scale >= 0.0 && angle.is_finite()) {
-            return Err(Error::msg(format!(
-                "the thesis's simulation: scale {scale} and angle {angle} rad must be finite, the scale not negative"
-            )));
-        }
-        thesis_simulated.push(ThesisSimulation {
-            scale,
-            force_n: scale * f_exp,
-            thesis_deg: angle.to_degrees(),
-            msk_deg: sim.steady(scale, None)?.to_degrees(),
-        });
-    }
     Ok(FesReport {
-        thesis_simulated,
+        thesis_simulated: thesis_simulations(&sim, &opts.thesis)?,
         subject: m.subject.clone(),
         experiment: m.experiment.clone(),
-        muscle,
+        muscle: contractile_muscle(m),
         alpha_deg: param("alpha").map(f64::to_degrees),
         m_arm_kg: param("m_arm"),
         start_deg: start.to_degrees(),
@@ -554,6 +383,215 @@ pub fn run(c: &Compiled, opts: &Options) -> Result<FesReport> {
         fit_trajectory,
         time_s: times,
     })
+}
+
+/// The measured standard deviations weigh the fits: refuse ones that cannot.
+fn check_options(opts: &Options) -> Result<()> {
+    if let Some(ms) = &opts.measured
+        && !(ms.start_sd >= 0.0 && ms.steady_sd > 0.0)
+    {
+        return Err(Error::msg(
+            "the measured angles' standard deviations must be positive (the steady one weighs the fit)",
+        ));
+    }
+    if let Some(iso) = &opts.isometric
+        && (iso.measured_sd.is_nan() || iso.measured_sd < 0.0)
+    {
+        return Err(Error::msg(
+            "the isometric force's standard deviation must not be negative",
+        ));
+    }
+    Ok(())
+}
+
+/// The first coordinate's start value (rad) with the model's parameters.
+fn start_angle(m: &crate::ir::Model) -> Result<f64> {
+    let s = m
+        .states
+        .first()
+        .ok_or_else(|| Error::msg("the model has no coordinate"))?;
+    let p = m.param_values();
+    Ok(m.dag.eval(
+        s.start,
+        &crate::ir::expr::Leaves {
+            params: &p,
+            states: &[],
+            inputs: &[],
+            time: 0.0,
+            modes: &[],
+        },
+    ))
+}
+
+/// The muscle whose contractile input the FES force drives.
+fn contractile_muscle(m: &crate::ir::Model) -> String {
+    m.inputs
+        .iter()
+        .find_map(|u| match &u.kind {
+            crate::ir::InputKind::Contractile(mu) => Some(mu.clone()),
+            _ => None,
+        })
+        .unwrap_or_default()
+}
+
+/// The CE force of the isometric measurement, F_ce = M / r (Eqns 6.8-6.10).
+fn isometric_force(c: &Compiled, iso: &Isometric) -> Result<IsometricForce> {
+    let g = Geometry::new(c, None, None, Direction::Flexion, iso.angle)?;
+    let (r, _) = g.at(iso.angle);
+    let (lo, hi) = g.range;
+    if iso.angle < lo || iso.angle > hi || r.is_nan() || r >= -1e-9 * g.max_arm() {
+        return Err(Error::msg(format!(
+            "isometric angle {:.1} deg: the moment arm of `{}` there is {:.3} mm (range {:.0} .. {:.0} deg); F_ce = M / r needs a flexing moment arm",
+            iso.angle.to_degrees(),
+            g.muscle,
+            r * 1e3,
+            lo.to_degrees(),
+            hi.to_degrees()
+        )));
+    }
+    let ratio = iso.rig.d_cross_b / iso.rig.d_cross_a;
+    let load = iso.measured * ratio;
+    let moment = -load * iso.rig.d_load;
+    Ok(IsometricForce {
+        angle_deg: iso.angle.to_degrees(),
+        measured_n: iso.measured,
+        load_n: load,
+        moment_nm: moment,
+        moment_arm_m: r,
+        force_n: moment / r.abs(),
+        force_sd_n: ratio * iso.rig.d_load / r.abs() * iso.measured_sd,
+    })
+}
+
+/// One simulated movement with force scale `scale` (and F when given): its
+/// end angle, whether it settled, and the time to 90 % of the change.
+fn predict(
+    sim: &Simulator,
+    times: &[f64],
+    start: f64,
+    label: String,
+    scale: f64,
+    force: Option<f64>,
+) -> Result<Prediction> {
+    let th = sim.theta(scale, force, times)?;
+    let end = *th.last().unwrap_or(&start);
+    let t_back = sim.t_end() - 1.0;
+    let before = times
+        .iter()
+        .zip(&th)
+        .rfind(|(t, _)| **t <= t_back)
+        .map(|(_, v)| *v)
+        .unwrap_or(start);
+    let change = end - start;
+    let t90 = if change.abs() > 1e-9 {
+        times
+            .iter()
+            .zip(&th)
+            .find(|(_, v)| (**v - start) / change >= 0.9)
+            .map(|(t, _)| *t)
+    } else {
+        None
+    };
+    Ok(Prediction {
+        label,
+        force_n: scale * force.unwrap_or(sim.force()),
+        scale,
+        steady_deg: end.to_degrees(),
+        settled: (end - before).abs().to_degrees() < 0.2,
+        t90_s: t90,
+        theta_deg: th.iter().map(|v| v.to_degrees()).collect(),
+    })
+}
+
+/// A fitted scale with the steady angle it gives.
+fn scale_fit(
+    sim: &Simulator,
+    scale: f64,
+    ci95: [f64; 2],
+    rmse_deg: Option<f64>,
+    points: usize,
+) -> Result<ScaleFit> {
+    Ok(ScaleFit {
+        scale,
+        ci95,
+        force_n: scale * sim.force(),
+        steady_deg: sim.steady(scale, None)?.to_degrees(),
+        rmse_deg,
+        points,
+    })
+}
+
+/// The scale whose steady angle is the measured one.
+fn fit_steady(sim: &Simulator, ms: &Measured) -> Result<ScaleFit> {
+    let resid = |s: f64| -> Option<Vec<f64>> {
+        sim.steady(s, None)
+            .ok()
+            .map(|th| vec![(th - ms.steady) / ms.steady_sd])
+    };
+    let (s, ci, _) = fit_scale(&resid, 0.1, true, "the measured steady angle")?;
+    scale_fit(sim, s, ci, None, 1)
+}
+
+/// The scale whose flexion from the passive rest angle is the measured
+/// flexion (start minus steady).
+fn fit_flexion(sim: &Simulator, ms: &Measured, passive: f64) -> Result<ScaleFit> {
+    let target = passive - (ms.start - ms.steady);
+    let sd = (ms.steady_sd.powi(2) + ms.start_sd.powi(2)).sqrt();
+    let resid = |s: f64| -> Option<Vec<f64>> {
+        sim.steady(s, None).ok().map(|th| vec![(th - target) / sd])
+    };
+    let (s, ci, _) = fit_scale(&resid, 0.1, true, "the measured flexion")?;
+    scale_fit(sim, s, ci, None, 1)
+}
+
+/// The scale that follows a measured trajectory (time s, angle rad) best.
+fn fit_trajectory(sim: &Simulator, m: &crate::ir::Model, tr: &[(f64, f64)]) -> Result<ScaleFit> {
+    let ts: Vec<f64> = tr.iter().map(|p| p.0).collect();
+    if ts.windows(2).any(|w| w[1] < w[0]) || ts[0] < 0.0 {
+        return Err(Error::msg(
+            "the trajectory's times must start at or after 0 s and increase",
+        ));
+    }
+    check_in_range(m, tr)?;
+    let resid = |s: f64| -> Option<Vec<f64>> {
+        let th = sim.theta(s, None, &ts).ok()?;
+        Some(th.iter().zip(tr).map(|(a, b)| a - b.1).collect())
+    };
+    let (s, ci, fit) = fit_scale(&resid, 0.1, false, "the trajectory")?;
+    // A model that follows the data worse than their mean does (R^2
+    // below 0) has not been fitted to them: report that, not a scale.
+    let rmse = (fit.sse / fit.n as f64).sqrt();
+    let n = tr.len() as f64;
+    let mean = tr.iter().map(|p| p.1).sum::<f64>() / n;
+    let spread = (tr.iter().map(|p| (p.1 - mean).powi(2)).sum::<f64>() / n).sqrt();
+    if rmse > spread {
+        return Err(Error::msg(format!(
+            "the trajectory: fit failed: the best scale ({s:.3}) leaves an rms residual of {:.2} deg, more than the data's own spread about their mean ({:.2} deg): the model cannot follow them; check the units of the data",
+            rmse.to_degrees(),
+            spread.to_degrees()
+        )));
+    }
+    scale_fit(sim, s, ci, Some(rmse.to_degrees()), fit.n)
+}
+
+/// msk's steady angles at the scales the thesis simulated.
+fn thesis_simulations(sim: &Simulator, thesis: &[(f64, f64)]) -> Result<Vec<ThesisSimulation>> {
+    thesis
+        .iter()
+        .map(|&(scale, angle)| {
+            if !(scale.is_finite() && scale >= 0.0 && angle.is_finite()) {
+                return Err(Error::msg(format!(
+                    "the thesis's simulation: scale {scale} and angle {angle} rad must be finite, the scale not negative"
+                )));
+            }
+            Ok(ThesisSimulation {
+                scale,
+                force_n: scale * sim.force(),
+                thesis_deg: angle.to_degrees(),
+                msk_deg: sim.steady(scale, None)?.to_degrees(),
+            })
+        })
+        .collect()
 }
 
 impl FesReport {

@@ -719,6 +719,50 @@ fn propagate_params(g: &Geometry, q: f64, sds: &[(usize, f64, f64)]) -> (f64, f6
 
 /// Runs the MVC arithmetic on every measurement.
 pub fn analyse(c: &Compiled, data: &[Measurement], opts: &Options) -> Result<Analysis> {
+    check_options(data, opts)?;
+    let rig = opts.rig;
+    let probe = data.iter().map(|d| d.angle).sum::<f64>() / data.len() as f64;
+    let g = Geometry::new(
+        c,
+        opts.muscle.as_deref(),
+        opts.coordinate.as_deref(),
+        opts.direction,
+        probe,
+    )?;
+    let max_arm = g.max_arm();
+    if !(max_arm > 0.0 && max_arm.is_finite()) {
+        return Err(Error::msg(format!(
+            "the moment arm of `{}` is zero over the whole range of `{}`",
+            g.muscle, g.coordinate
+        )));
+    }
+    let param_sd = param_sds(c, &opts.param_sd)?;
+    let mut rows = data
+        .iter()
+        .enumerate()
+        .map(|(i, d)| row(&g, d, i, opts, max_arm, &param_sd))
+        .collect::<Result<Vec<Row>>>()?;
+    flag_outliers(&mut rows, opts.outlier_z);
+    let max_force = normalise(&mut rows)?;
+    let fit = opts.fit.map(|kind| fit_rows(kind, &mut rows)).transpose()?;
+    Ok(Analysis {
+        subject: c.model.subject.clone(),
+        direction: opts.direction,
+        muscle: g.muscle.clone(),
+        coordinate: g.coordinate.clone(),
+        d_load_m: rig.d_load,
+        d_cross_a_m: rig.d_cross_a,
+        d_cross_b_m: rig.d_cross_b,
+        rows,
+        max_force_n: max_force,
+        max_arm_m: max_arm,
+        fit,
+        param_sd: opts.param_sd.clone(),
+    })
+}
+
+/// Refuses rig lengths, data and angle SDs the arithmetic cannot use.
+fn check_options(data: &[Measurement], opts: &Options) -> Result<()> {
     let rig = opts.rig;
     for (v, what) in [
         (rig.d_load, "--d-load"),
@@ -738,134 +782,148 @@ pub fn analyse(c: &Compiled, data: &[Measurement], opts: &Options) -> Result<Ana
             opts.angle_sd.to_degrees()
         )));
     }
-    let probe = data.iter().map(|d| d.angle).sum::<f64>() / data.len() as f64;
-    let g = Geometry::new(
-        c,
-        opts.muscle.as_deref(),
-        opts.coordinate.as_deref(),
-        opts.direction,
-        probe,
-    )?;
-    let max_arm = g.max_arm();
+    Ok(())
+}
+
+/// One measurement through the rig and the moment arm (Eqns 6.8-6.10):
+/// the CE length and force with their standard deviations, and its flags.
+fn row(
+    g: &Geometry,
+    d: &Measurement,
+    i: usize,
+    opts: &Options,
+    max_arm: f64,
+    param_sd: &[(usize, f64, f64)],
+) -> Result<Row> {
+    let rig = opts.rig;
     let ratio = rig.d_cross_b / rig.d_cross_a;
-    let mut rows: Vec<Row> = Vec::with_capacity(data.len());
-    if !(max_arm > 0.0 && max_arm.is_finite()) {
-        return Err(Error::msg(format!(
-            "the moment arm of `{}` is zero over the whole range of `{}`",
-            g.muscle, g.coordinate
-        )));
-    }
-    let param_sd = param_sds(c, &opts.param_sd)?;
-    for (i, d) in data.iter().enumerate() {
-        let (r, x) = check_row(&g, d, i, opts, max_arm)?;
-        let (length_param_sd, rel_param_sd) = propagate_params(&g, d.angle, &param_sd);
-        let h = 1e-5;
-        let (rp, xp) = g.at(d.angle + h);
-        let (rm, xm) = g.at(d.angle - h);
-        let dr = (rp.abs() - rm.abs()) / (2.0 * h);
-        let dx = (xp - xm) / (2.0 * h);
-        let sd_f = d.force_sd.unwrap_or(0.0);
-        let sd_a = d.angle_sd.unwrap_or(opts.angle_sd);
-        let load = d.force * ratio;
-        let moment = -load * rig.d_load;
-        let arm = r.abs();
-        let force = moment / arm;
-        // d ln F / d theta = -d ln |r| / d theta.
-        let rel = -dr / arm;
-        let sd_force =
-            ((ratio * rig.d_load / arm * sd_f).powi(2) + (force * rel * sd_a).powi(2)).sqrt();
-        let mut flags = Vec::new();
-        if arm < opts.min_arm_fraction * max_arm {
-            flags.push(Flag {
-                kind: "moment_arm_near_zero".into(),
-                reason: format!(
-                    "the moment arm is {:.1} mm, {:.0} % of its largest ({:.1} mm): F_ce = M / r is ill-conditioned here ({:+.1} % per degree of angle)",
-                    arm * 1e3,
-                    100.0 * arm / max_arm,
-                    max_arm * 1e3,
-                    100.0 * rel.to_radians()
-                ),
-            });
-        }
-        if let Some(note) = &d.note {
-            flags.push(Flag {
-                kind: "noted".into(),
-                reason: note.clone(),
-            });
-        }
-        if force < 0.0 {
-            flags.push(Flag {
-                kind: "sign".into(),
-                reason: "the reading is positive: a contractile element cannot push (readings are negative on the rig)".into(),
-            });
-        }
-        rows.push(Row {
-            angle_deg: d.angle.to_degrees(),
-            length_m: x,
-            length_sd_m: (dx * sd_a).abs(),
-            length_param_sd_m: length_param_sd,
-            force_param_sd_n: (force * rel_param_sd).abs(),
-            force_n: force,
-            force_sd_n: sd_force,
-            normalised: f64::NAN,
-            measured_n: d.force,
-            measured_sd_n: sd_f,
-            load_n: load,
-            moment_nm: moment,
-            moment_sd_nm: ratio * rig.d_load * sd_f,
-            moment_arm_m: r,
-            sensitivity_per_deg: rel.to_radians(),
-            fitted_n: None,
-            flags,
+    let (r, x) = check_row(g, d, i, opts, max_arm)?;
+    let (length_param_sd, rel_param_sd) = propagate_params(g, d.angle, param_sd);
+    let h = 1e-5;
+    let (rp, xp) = g.at(d.angle + h);
+    let (rm, xm) = g.at(d.angle - h);
+    let dr = (rp.abs() - rm.abs()) / (2.0 * h);
+    let dx = (xp - xm) / (2.0 * h);
+    let sd_f = d.force_sd.unwrap_or(0.0);
+    let sd_a = d.angle_sd.unwrap_or(opts.angle_sd);
+    let load = d.force * ratio;
+    let moment = -load * rig.d_load;
+    let arm = r.abs();
+    let force = moment / arm;
+    // d ln F / d theta = -d ln |r| / d theta.
+    let rel = -dr / arm;
+    let sd_force =
+        ((ratio * rig.d_load / arm * sd_f).powi(2) + (force * rel * sd_a).powi(2)).sqrt();
+    Ok(Row {
+        angle_deg: d.angle.to_degrees(),
+        length_m: x,
+        length_sd_m: (dx * sd_a).abs(),
+        length_param_sd_m: length_param_sd,
+        force_param_sd_n: (force * rel_param_sd).abs(),
+        force_n: force,
+        force_sd_n: sd_force,
+        normalised: f64::NAN,
+        measured_n: d.force,
+        measured_sd_n: sd_f,
+        load_n: load,
+        moment_nm: moment,
+        moment_sd_nm: ratio * rig.d_load * sd_f,
+        moment_arm_m: r,
+        sensitivity_per_deg: rel.to_radians(),
+        fitted_n: None,
+        flags: row_flags(d, force, arm, max_arm, rel, opts.min_arm_fraction),
+    })
+}
+
+/// A row's flags: an ill-conditioned moment arm, the data's own note, a
+/// reading a contractile element cannot produce.
+fn row_flags(
+    d: &Measurement,
+    force: f64,
+    arm: f64,
+    max_arm: f64,
+    rel: f64,
+    min_arm_fraction: f64,
+) -> Vec<Flag> {
+    let mut flags = Vec::new();
+    if arm < min_arm_fraction * max_arm {
+        flags.push(Flag {
+            kind: "moment_arm_near_zero".into(),
+            reason: format!(
+                "the moment arm is {:.1} mm, {:.0} % of its largest ({:.1} mm): F_ce = M / r is ill-conditioned here ({:+.1} % per degree of angle)",
+                arm * 1e3,
+                100.0 * arm / max_arm,
+                max_arm * 1e3,
+                100.0 * rel.to_radians()
+            ),
         });
     }
-    // Outliers: while a Gaussian force-length curve through the unflagged
-    // rows does not explain them within their standard deviations (chi^2
-    // above its 99th percentile), the row whose removal improves the fit
-    // most is flagged if it lies more than `outlier_z` SDs from the curve
-    // through the others.
-    let sd_of = |r: &Row| r.force_sd_n.max(0.01 * r.force_n.abs()).max(1e-9);
+    if let Some(note) = &d.note {
+        flags.push(Flag {
+            kind: "noted".into(),
+            reason: note.clone(),
+        });
+    }
+    if force < 0.0 {
+        flags.push(Flag {
+            kind: "sign".into(),
+            reason: "the reading is positive: a contractile element cannot push (readings are negative on the rig)".into(),
+        });
+    }
+    flags
+}
+
+/// A row's force SD in fits: never below 1 % of its force.
+fn fit_sd(r: &Row) -> f64 {
+    r.force_sd_n.max(0.01 * r.force_n.abs()).max(1e-9)
+}
+
+/// (length, force, SD) of the unflagged rows, one left out if asked.
+fn clean_points(rows: &[Row], clean: &[usize], skip: Option<usize>) -> Vec<(f64, f64, f64)> {
+    clean
+        .iter()
+        .filter(|&&j| Some(j) != skip)
+        .map(|&j| (rows[j].length_m, rows[j].force_n, fit_sd(&rows[j])))
+        .collect()
+}
+
+/// Outliers: while a Gaussian force-length curve through the unflagged
+/// rows does not explain them within their standard deviations (chi^2
+/// above its 99th percentile), the row whose removal improves the fit
+/// most is flagged if it lies more than `outlier_z` SDs from the curve
+/// through the others.
+fn flag_outliers(rows: &mut [Row], outlier_z: f64) {
     loop {
         let clean: Vec<usize> = (0..rows.len())
             .filter(|&i| rows[i].flags.is_empty())
             .collect();
         if clean.len() < 5 {
-            break;
+            return;
         }
-        let pts_without = |skip: Option<usize>| -> Vec<(f64, f64, f64)> {
-            clean
-                .iter()
-                .filter(|&&j| Some(j) != skip)
-                .map(|&j| (rows[j].length_m, rows[j].force_n, sd_of(&rows[j])))
-                .collect()
+        let Ok(all) = fit_curve(CurveKind::Gaussian, &clean_points(rows, &clean, None)) else {
+            return;
         };
-        let Ok(all) = fit_curve(CurveKind::Gaussian, &pts_without(None)) else {
-            break;
-        };
-        let dof = clean.len() - 3;
-        if all.chi2 <= chi2_quantile_99(dof) {
-            break;
+        if all.chi2 <= chi2_quantile_99(clean.len() - 3) {
+            return;
         }
         let mut best: Option<(usize, f64, f64)> = None;
         for &i in &clean {
-            let Ok(fit) = fit_curve(CurveKind::Gaussian, &pts_without(Some(i))) else {
+            let Ok(fit) = fit_curve(CurveKind::Gaussian, &clean_points(rows, &clean, Some(i)))
+            else {
                 continue;
             };
-            let pred = fit.force(rows[i].length_m);
-            let z = (rows[i].force_n - pred) / sd_of(&rows[i]);
+            let z = (rows[i].force_n - fit.force(rows[i].length_m)) / fit_sd(&rows[i]);
             if best.is_none_or(|b| fit.chi2 < b.1) {
                 best = Some((i, fit.chi2, z));
             }
-            let _ = pred;
         }
         let Some((i, chi2_rest, z)) = best else {
-            break;
+            return;
         };
-        if z.abs() <= opts.outlier_z {
-            break;
+        if z.abs() <= outlier_z {
+            return;
         }
-        let others = pts_without(Some(i));
-        let pred = fit_curve(CurveKind::Gaussian, &others)
+        let pred = fit_curve(CurveKind::Gaussian, &clean_points(rows, &clean, Some(i)))
             .map(|f| f.force(rows[i].length_m))
             .unwrap_or(f64::NAN);
         let reason = format!(
@@ -877,6 +935,11 @@ pub fn analyse(c: &Compiled, data: &[Measurement], opts: &Options) -> Result<Ana
             reason,
         });
     }
+}
+
+/// Divides each force by the largest unflagged one (all rows' when every
+/// row is flagged) and returns it.
+fn normalise(rows: &mut [Row]) -> Result<f64> {
     let max_force = rows
         .iter()
         .filter(|r| r.flags.is_empty())
@@ -894,41 +957,24 @@ pub fn analyse(c: &Compiled, data: &[Measurement], opts: &Options) -> Result<Ana
             "no row gives a positive contractile-element force: on the rig the readings (minus the relaxed reference) are negative",
         ));
     }
-    for r in &mut rows {
+    for r in rows.iter_mut() {
         r.normalised = r.force_n / max_force;
     }
-    let fit = match opts.fit {
-        Some(kind) => {
-            let used: Vec<usize> = (0..rows.len())
-                .filter(|&i| rows[i].flags.is_empty())
-                .collect();
-            let pts: Vec<(f64, f64, f64)> = used
-                .iter()
-                .map(|&j| (rows[j].length_m, rows[j].force_n, sd_of(&rows[j])))
-                .collect();
-            let mut f = fit_curve(kind, &pts)?;
-            f.rows = used;
-            for r in &mut rows {
-                r.fitted_n = Some(f.force(r.length_m));
-            }
-            Some(f)
-        }
-        None => None,
-    };
-    Ok(Analysis {
-        subject: c.model.subject.clone(),
-        direction: opts.direction,
-        muscle: g.muscle.clone(),
-        coordinate: g.coordinate.clone(),
-        d_load_m: rig.d_load,
-        d_cross_a_m: rig.d_cross_a,
-        d_cross_b_m: rig.d_cross_b,
-        rows,
-        max_force_n: max_force,
-        max_arm_m: max_arm,
-        fit,
-        param_sd: opts.param_sd.clone(),
-    })
+    Ok(max_force)
+}
+
+/// The force-length curve through the unflagged rows, its values stored
+/// in every row.
+fn fit_rows(kind: CurveKind, rows: &mut [Row]) -> Result<CurveFit> {
+    let used: Vec<usize> = (0..rows.len())
+        .filter(|&i| rows[i].flags.is_empty())
+        .collect();
+    let mut f = fit_curve(kind, &clean_points(rows, &used, None))?;
+    f.rows = used;
+    for r in rows.iter_mut() {
+        r.fitted_n = Some(f.force(r.length_m));
+    }
+    Ok(f)
 }
 
 impl Analysis {
