@@ -70,13 +70,24 @@ fn attr(out: &mut String, name: &str, value: &str) {
 
 /// The whole modelDescription.xml.
 pub fn model_description(res: &Resource, v: &Vars) -> String {
-    let m = &res.model;
-    let s: &Settings = &res.settings;
     let mut o = String::new();
+    header(&mut o, res);
+    unit_definitions(&mut o, v);
+    log_categories(&mut o);
+    default_experiment(&mut o, &res.settings);
+    model_variables(&mut o, v);
+    model_structure(&mut o, &res.model, v);
+    o.push_str("</fmiModelDescription>\n");
+    o
+}
+
+/// The root element's attributes and the CoSimulation capabilities.
+fn header(o: &mut String, res: &Resource) {
+    let m = &res.model;
     o.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<fmiModelDescription");
-    attr(&mut o, "fmiVersion", "2.0");
-    attr(&mut o, "modelName", &m.name);
-    attr(&mut o, "guid", &res.guid);
+    attr(o, "fmiVersion", "2.0");
+    attr(o, "modelName", &m.name);
+    attr(o, "guid", &res.guid);
     let mut desc = if m.title.is_empty() {
         m.name.clone()
     } else {
@@ -88,12 +99,12 @@ pub fn model_description(res: &Resource, v: &Vars) -> String {
     if let Some(e) = &m.experiment {
         let _ = write!(desc, "; experiment {e}");
     }
-    attr(&mut o, "description", &desc);
-    attr(&mut o, "generationTool", &format!("msk {}", crate::VERSION));
-    attr(&mut o, "variableNamingConvention", "flat");
-    attr(&mut o, "numberOfEventIndicators", "0");
+    attr(o, "description", &desc);
+    attr(o, "generationTool", &format!("msk {}", crate::VERSION));
+    attr(o, "variableNamingConvention", "flat");
+    attr(o, "numberOfEventIndicators", "0");
     o.push_str(">\n  <CoSimulation");
-    attr(&mut o, "modelIdentifier", &res.model_identifier);
+    attr(o, "modelIdentifier", &res.model_identifier);
     for (k, val) in [
         ("needsExecutionTool", "false"),
         ("canHandleVariableCommunicationStepSize", "true"),
@@ -106,11 +117,13 @@ pub fn model_description(res: &Resource, v: &Vars) -> String {
         ("canSerializeFMUstate", "true"),
         ("providesDirectionalDerivative", "true"),
     ] {
-        attr(&mut o, k, val);
+        attr(o, k, val);
     }
     o.push_str("/>\n");
+}
 
-    // Units: every dimension used, with base-unit exponents and display units.
+/// Units: every dimension used, with base-unit exponents and display units.
+fn unit_definitions(o: &mut String, v: &Vars) {
     type Displays = Vec<(&'static str, f64)>;
     let mut units: BTreeMap<String, (Dim, Displays)> = BTreeMap::new();
     for var in &v.vars {
@@ -123,108 +136,111 @@ pub fn model_description(res: &Resource, v: &Vars) -> String {
             }
         }
     }
-    if !units.is_empty() {
-        o.push_str("  <UnitDefinitions>\n");
-        for (name, (dim, displays)) in &units {
-            o.push_str("    <Unit");
-            attr(&mut o, "name", name);
-            o.push_str(">\n      <BaseUnit");
-            for (k, e) in [("kg", dim.kg), ("m", dim.m), ("s", dim.s), ("rad", dim.rad)] {
-                if e != 0 {
-                    attr(&mut o, k, &e.to_string());
-                }
-            }
-            o.push_str("/>\n");
-            for (dn, f) in displays {
-                o.push_str("      <DisplayUnit");
-                attr(&mut o, "name", dn);
-                attr(&mut o, "factor", &real(*f));
-                o.push_str("/>\n");
-            }
-            o.push_str("    </Unit>\n");
-        }
-        o.push_str("  </UnitDefinitions>\n");
+    if units.is_empty() {
+        return;
     }
+    o.push_str("  <UnitDefinitions>\n");
+    for (name, (dim, displays)) in &units {
+        o.push_str("    <Unit");
+        attr(o, "name", name);
+        o.push_str(">\n      <BaseUnit");
+        for (k, e) in [("kg", dim.kg), ("m", dim.m), ("s", dim.s), ("rad", dim.rad)] {
+            if e != 0 {
+                attr(o, k, &e.to_string());
+            }
+        }
+        o.push_str("/>\n");
+        for (dn, f) in displays {
+            o.push_str("      <DisplayUnit");
+            attr(o, "name", dn);
+            attr(o, "factor", &real(*f));
+            o.push_str("/>\n");
+        }
+        o.push_str("    </Unit>\n");
+    }
+    o.push_str("  </UnitDefinitions>\n");
+}
 
+fn log_categories(o: &mut String) {
     o.push_str("  <LogCategories>\n");
     for (name, d) in super::LOG_CATEGORIES {
         o.push_str("    <Category");
-        attr(&mut o, "name", name);
-        attr(&mut o, "description", d);
+        attr(o, "name", name);
+        attr(o, "description", d);
         o.push_str("/>\n");
     }
     o.push_str("  </LogCategories>\n");
+}
 
+fn default_experiment(o: &mut String, s: &Settings) {
     o.push_str("  <DefaultExperiment");
-    attr(&mut o, "startTime", "0.0");
-    attr(&mut o, "stopTime", &real(s.stop_time));
-    attr(&mut o, "tolerance", &real(s.rtol));
-    attr(&mut o, "stepSize", &real(s.step_size));
+    attr(o, "startTime", "0.0");
+    attr(o, "stopTime", &real(s.stop_time));
+    attr(o, "tolerance", &real(s.rtol));
+    attr(o, "stepSize", &real(s.step_size));
     o.push_str("/>\n");
+}
 
+/// One ScalarVariable per variable; the value reference is its index.
+fn model_variables(o: &mut String, v: &Vars) {
     o.push_str("  <ModelVariables>\n");
     for (k, var) in v.vars.iter().enumerate() {
         let _ = writeln!(o, "    <!-- index {} -->", k + 1);
         o.push_str("    <ScalarVariable");
-        attr(&mut o, "name", &var.name);
-        attr(&mut o, "valueReference", &k.to_string());
+        attr(o, "name", &var.name);
+        attr(o, "valueReference", &k.to_string());
         if !var.description.is_empty() {
-            attr(&mut o, "description", &var.description);
+            attr(o, "description", &var.description);
         }
-        attr(&mut o, "causality", var.causality.as_str());
-        attr(&mut o, "variability", var.variability.as_str());
+        attr(o, "causality", var.causality.as_str());
+        attr(o, "variability", var.variability.as_str());
         if let Some(i) = var.initial {
-            attr(&mut o, "initial", i);
+            attr(o, "initial", i);
         }
         o.push_str(">\n      <Real");
         if let Some(u) = unit_name(var.dim) {
-            attr(&mut o, "unit", &u);
+            attr(o, "unit", &u);
         }
         if let Some((d, _)) = var.display {
-            attr(&mut o, "displayUnit", d);
+            attr(o, "displayUnit", d);
         }
-        if let Some(lo) = var.min {
-            attr(&mut o, "min", &real(lo));
-        }
-        if let Some(hi) = var.max {
-            attr(&mut o, "max", &real(hi));
-        }
-        if let Some(st) = var.start {
-            attr(&mut o, "start", &real(st));
+        for (name, value) in [("min", var.min), ("max", var.max), ("start", var.start)] {
+            if let Some(x) = value {
+                attr(o, name, &real(x));
+            }
         }
         if let Some(d) = var.derivative_of {
-            attr(&mut o, "derivative", &(d + 1).to_string());
+            attr(o, "derivative", &(d + 1).to_string());
         }
         o.push_str("/>\n    </ScalarVariable>\n");
     }
     o.push_str("  </ModelVariables>\n");
+}
 
+/// Outputs, derivatives and initial unknowns with their 1-based
+/// dependencies.
+fn model_structure(o: &mut String, m: &crate::ir::Model, v: &Vars) {
     let st = vars::structure(m, v);
-    let deps = |l: &[usize]| {
-        l.iter()
-            .map(|i| (i + 1).to_string())
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
     o.push_str("  <ModelStructure>\n");
-    let section = |o: &mut String, tag: &str, list: &[(usize, Vec<usize>)]| {
+    for (tag, list) in [
+        ("Outputs", &st.outputs),
+        ("Derivatives", &st.derivatives),
+        ("InitialUnknowns", &st.initial),
+    ] {
         if list.is_empty() {
-            return;
+            continue;
         }
         let _ = writeln!(o, "    <{tag}>");
         for (k, d) in list {
+            let deps: Vec<String> = d.iter().map(|i| (i + 1).to_string()).collect();
             let _ = writeln!(
                 o,
                 "      <Unknown index=\"{}\" dependencies=\"{}\"/>",
                 k + 1,
-                deps(d)
+                deps.join(" ")
             );
         }
         let _ = writeln!(o, "    </{tag}>");
-    };
-    section(&mut o, "Outputs", &st.outputs);
-    section(&mut o, "Derivatives", &st.derivatives);
-    section(&mut o, "InitialUnknowns", &st.initial);
-    o.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
-    o
+    }
+    o.push_str("  </ModelStructure>\n");
 }

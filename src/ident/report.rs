@@ -208,6 +208,44 @@ fn analysis_blocks(r: &Report, a: &Analysis, title: &str, out: &mut Vec<Block>) 
 
 fn blocks(r: &Report) -> Vec<Block> {
     let mut b = Vec::new();
+    title_blocks(r, &mut b);
+    for e in &r.experiments {
+        experiment_blocks(r, e, &mut b);
+    }
+    let title = if r.experiments.len() > 1 {
+        format!(
+            "Verdicts: {} together (shared parameters, coefficients stacked)",
+            r.experiments
+                .iter()
+                .map(|e| e.name.as_str())
+                .collect::<Vec<_>>()
+                .join(" + ")
+        )
+    } else {
+        "Verdicts".to_string()
+    };
+    analysis_blocks(r, &r.verdicts, &title, &mut b);
+    if !r.notes.is_empty() {
+        b.push(Block::List(r.notes.clone()));
+    }
+    per_experiment_table(r, &mut b);
+    if let Some(s) = &r.with_static {
+        analysis_blocks(
+            r,
+            s,
+            "With additional information: the static balance at the observed rest state(s)",
+            &mut b,
+        );
+    }
+    if let Some(p) = &r.practical {
+        practical_blocks(r, p, &mut b);
+    }
+    method_blocks(r, &mut b);
+    b
+}
+
+/// The report's title and what was analysed.
+fn title_blocks(r: &Report, b: &mut Vec<Block>) {
     let subject = r
         .subject
         .as_ref()
@@ -233,212 +271,205 @@ fn blocks(r: &Report) -> Vec<Block> {
             .collect::<Vec<_>>()
             .join(", ")
     )));
-    for e in &r.experiments {
-        b.push(Block::Heading(2, format!("Experiment `{}`", e.name)));
-        b.push(Block::Text(format!("{}.", op_kind(e))));
-        if e.op.kind != OpKind::Given {
-            let mut items = vec![format!(
-                "operating point: {}",
-                state_values(e, &e.op.states_f64)
-            )];
-            if e.lin.x0.is_some() {
-                items.push(format!("start: {}", state_values(e, &e.op.start_f64)));
-            }
-            let inputs = if e.lin.input_names.is_empty() {
-                "none (no input changes in time)".to_string()
-            } else {
-                e.lin.input_names.join(", ")
-            };
-            items.push(format!(
-                "inputs: {inputs}; measured outputs: {}",
-                e.lin.output_names.join(", ")
-            ));
-            b.push(Block::List(items));
+}
+
+/// One experiment: its operating point, switch branches, notes, linear
+/// model, transfer functions and static balance.
+fn experiment_blocks(r: &Report, e: &Experiment, b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, format!("Experiment `{}`", e.name)));
+    b.push(Block::Text(format!("{}.", op_kind(e))));
+    if e.op.kind != OpKind::Given {
+        let mut items = vec![format!(
+            "operating point: {}",
+            state_values(e, &e.op.states_f64)
+        )];
+        if e.lin.x0.is_some() {
+            items.push(format!("start: {}", state_values(e, &e.op.start_f64)));
         }
-        if !e.op.switches.is_empty() {
-            b.push(Block::Text(
-                "Switch branches at the operating point:".into(),
-            ));
-            b.push(Block::Table(
-                vec!["switch".into(), "branch".into(), "meaning".into()],
-                e.op.switches
-                    .iter()
-                    .map(|s| {
-                        vec![
-                            format!("`{}`", s.name),
-                            format!(
-                                "{}{}",
-                                if s.on { "on" } else { "off" },
-                                if s.boundary { " (on its surface)" } else { "" }
-                            ),
-                            s.description.clone(),
-                        ]
-                    })
-                    .collect(),
-            ));
-        }
-        let mut notes: Vec<String> = e.op.notes.clone();
-        notes.extend(e.notes.iter().cloned());
-        if !e.op.approximated.is_empty() {
-            let list: Vec<&str> =
-                e.op.approximated
-                    .iter()
-                    .map(String::as_str)
-                    .take(8)
-                    .collect();
-            notes.push(format!(
-                "{} parameter-free transcendental constants at the operating point were evaluated in f64 and kept as exact rationals from there on: {}{}",
-                e.op.approximated.len(),
-                list.join(", "),
-                if e.op.approximated.len() > 8 { ", ..." } else { "" }
-            ));
-        }
-        if !notes.is_empty() {
-            b.push(Block::List(notes));
-        }
-        // The linear model, nonzero entries.
-        let mut code = String::new();
-        let mut mat = |name: &str, m: &[Vec<RatFunc>], rows: &[String], cols: &[String]| {
-            for (i, row) in m.iter().enumerate() {
-                for (j, v) in row.iter().enumerate() {
-                    if !v.is_zero() {
-                        let _ = writeln!(
-                            code,
-                            "{name}[{}, {}] = {}",
-                            rows.get(i).map(String::as_str).unwrap_or("?"),
-                            cols.get(j).map(String::as_str).unwrap_or("?"),
-                            r.fmt(v)
-                        );
-                    }
-                }
-            }
+        let inputs = if e.lin.input_names.is_empty() {
+            "none (no input changes in time)".to_string()
+        } else {
+            e.lin.input_names.join(", ")
         };
-        let l = &e.lin;
-        if let Some(em) = &l.e {
-            mat("E", em, &l.state_names, &l.state_names);
-        }
-        mat("A", &l.a, &l.state_names, &l.state_names);
-        mat("B", &l.b, &l.state_names, &l.input_names);
-        mat("C", &l.c, &l.output_names, &l.state_names);
-        mat("D", &l.d, &l.output_names, &l.input_names);
-        if let Some(x0) = &l.x0 {
-            for (n, v) in l.state_names.iter().zip(x0) {
-                if !v.is_zero() {
-                    let _ = writeln!(code, "x(0) - x_op [{n}] = {}", r.fmt(v));
-                }
-            }
-        }
-        b.push(Block::Text("The linearised model, E dx' = A dx + B du, dy = C dx + D du (E the identity unless shown; nonzero entries; known values as exact rationals, shown to 6 digits):".into()));
-        b.push(Block::Code(code));
-        b.push(Block::Text(
-            "Transfer functions, normalised (monic denominator, common factors cancelled), with their coefficients as functions of the parameters and their values at the nominal parameters:".into(),
+        items.push(format!(
+            "inputs: {inputs}; measured outputs: {}",
+            e.lin.output_names.join(", ")
         ));
-        for t in &e.tfs {
-            let mut code = format!("{}\n{}\n", tf_title(t), tf_shape(t));
-            if t.num.is_empty() {
-                code.push_str(
-                    "  (identically zero: this input does not reach this output at the operating point)\n",
-                );
-            }
-            if let Some(c) = &t.cancelled {
-                let _ = writeln!(
-                    code,
-                    "  (pole-zero cancellation: the factor {} of order {} cancels; order {} -> {})",
-                    r.fmt(&RatFunc::from_poly(c.clone())),
-                    t.full_order - t.order(),
-                    t.full_order,
-                    t.order()
-                );
-            }
-            let rows: Vec<(String, String, String)> = t
-                .named_coefficients()
-                .into_iter()
-                .map(|(name, _, c)| (name, r.fmt(&c), coeff_value(r, &c)))
+        b.push(Block::List(items));
+    }
+    if !e.op.switches.is_empty() {
+        b.push(Block::Text(
+            "Switch branches at the operating point:".into(),
+        ));
+        b.push(Block::Table(
+            vec!["switch".into(), "branch".into(), "meaning".into()],
+            e.op.switches
+                .iter()
+                .map(|s| {
+                    vec![
+                        format!("`{}`", s.name),
+                        format!(
+                            "{}{}",
+                            if s.on { "on" } else { "off" },
+                            if s.boundary { " (on its surface)" } else { "" }
+                        ),
+                        s.description.clone(),
+                    ]
+                })
+                .collect(),
+        ));
+    }
+    let mut notes: Vec<String> = e.op.notes.clone();
+    notes.extend(e.notes.iter().cloned());
+    if !e.op.approximated.is_empty() {
+        let list: Vec<&str> =
+            e.op.approximated
+                .iter()
+                .map(String::as_str)
+                .take(8)
                 .collect();
-            let w = rows.iter().map(|x| x.1.chars().count()).max().unwrap_or(0);
-            for (name, expr, v) in rows {
-                if v.is_empty() {
-                    let _ = writeln!(code, "  {name:<8} = {expr}");
-                } else {
+        notes.push(format!(
+            "{} parameter-free transcendental constants at the operating point were evaluated in f64 and kept as exact rationals from there on: {}{}",
+            e.op.approximated.len(),
+            list.join(", "),
+            if e.op.approximated.len() > 8 { ", ..." } else { "" }
+        ));
+    }
+    if !notes.is_empty() {
+        b.push(Block::List(notes));
+    }
+    b.push(Block::Text("The linearised model, E dx' = A dx + B du, dy = C dx + D du (E the identity unless shown; nonzero entries; known values as exact rationals, shown to 6 digits):".into()));
+    b.push(Block::Code(linear_model_code(r, e)));
+    b.push(Block::Text(
+        "Transfer functions, normalised (monic denominator, common factors cancelled), with their coefficients as functions of the parameters and their values at the nominal parameters:".into(),
+    ));
+    for t in &e.tfs {
+        b.push(Block::Code(tf_code(r, t)));
+    }
+    if !e.op.static_eqs.is_empty() {
+        b.push(Block::Text(
+            "If the rest state is observed, the static balance there is an additional equation (thesis 4.2.4.3):".into(),
+        ));
+        b.push(Block::Code(
+            e.op.static_eqs
+                .iter()
+                .map(|(l, g)| format!("{l}: {} = 0\n", r.fmt(g)))
+                .collect(),
+        ));
+    }
+    if !e.op.static_readings.is_empty() {
+        b.push(Block::Text(
+            "The measured outputs read at rest (observed with the rest state; used with the static balance):".into(),
+        ));
+        b.push(Block::Code(
+            e.op.static_readings
+                .iter()
+                .map(|(l, g)| format!("{l}: {}\n", r.fmt(g)))
+                .collect(),
+        ));
+    }
+}
+
+/// The nonzero entries of the linearised model, one per line.
+fn linear_model_code(r: &Report, e: &Experiment) -> String {
+    let mut code = String::new();
+    let mut mat = |name: &str, m: &[Vec<RatFunc>], rows: &[String], cols: &[String]| {
+        for (i, row) in m.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                if !v.is_zero() {
                     let _ = writeln!(
                         code,
-                        "  {name:<8} = {expr:<w$}  (= {v} at the nominal values)"
+                        "{name}[{}, {}] = {}",
+                        rows.get(i).map(String::as_str).unwrap_or("?"),
+                        cols.get(j).map(String::as_str).unwrap_or("?"),
+                        r.fmt(v)
                     );
                 }
             }
-            b.push(Block::Code(code));
         }
-        if !e.op.static_eqs.is_empty() {
-            b.push(Block::Text(
-                "If the rest state is observed, the static balance there is an additional equation (thesis 4.2.4.3):".into(),
-            ));
-            b.push(Block::Code(
-                e.op.static_eqs
-                    .iter()
-                    .map(|(l, g)| format!("{l}: {} = 0\n", r.fmt(g)))
-                    .collect(),
-            ));
-        }
-        if !e.op.static_readings.is_empty() {
-            b.push(Block::Text(
-                "The measured outputs read at rest (observed with the rest state; used with the static balance):".into(),
-            ));
-            b.push(Block::Code(
-                e.op.static_readings
-                    .iter()
-                    .map(|(l, g)| format!("{l}: {}\n", r.fmt(g)))
-                    .collect(),
-            ));
-        }
-    }
-    let title = if r.experiments.len() > 1 {
-        format!(
-            "Verdicts: {} together (shared parameters, coefficients stacked)",
-            r.experiments
-                .iter()
-                .map(|e| e.name.as_str())
-                .collect::<Vec<_>>()
-                .join(" + ")
-        )
-    } else {
-        "Verdicts".to_string()
     };
-    analysis_blocks(r, &r.verdicts, &title, &mut b);
-    if !r.notes.is_empty() {
-        b.push(Block::List(r.notes.clone()));
+    let l = &e.lin;
+    if let Some(em) = &l.e {
+        mat("E", em, &l.state_names, &l.state_names);
     }
-    if !r.per_experiment.is_empty() {
-        b.push(Block::Heading(2, "Each experiment alone".into()));
-        let mut header = vec!["parameter".to_string()];
-        header.extend(r.per_experiment.iter().map(|(n, _)| format!("`{n}`")));
-        header.push("together".into());
-        let rows = r
-            .verdicts
-            .params
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let mut row = vec![format!("`{}`", p.name)];
-                for (_, a) in &r.per_experiment {
-                    row.push(a.params.get(i).map(verdict_cell).unwrap_or_default());
-                }
-                row.push(verdict_cell(p));
-                row
-            })
-            .collect();
-        b.push(Block::Table(header, rows));
+    mat("A", &l.a, &l.state_names, &l.state_names);
+    mat("B", &l.b, &l.state_names, &l.input_names);
+    mat("C", &l.c, &l.output_names, &l.state_names);
+    mat("D", &l.d, &l.output_names, &l.input_names);
+    if let Some(x0) = &l.x0 {
+        for (n, v) in l.state_names.iter().zip(x0) {
+            if !v.is_zero() {
+                let _ = writeln!(code, "x(0) - x_op [{n}] = {}", r.fmt(v));
+            }
+        }
     }
-    if let Some(s) = &r.with_static {
-        analysis_blocks(
-            r,
-            s,
-            "With additional information: the static balance at the observed rest state(s)",
-            &mut b,
+    code
+}
+
+/// One transfer function with its named coefficients and their values.
+fn tf_code(r: &Report, t: &Tf) -> String {
+    let mut code = format!("{}\n{}\n", tf_title(t), tf_shape(t));
+    if t.num.is_empty() {
+        code.push_str(
+            "  (identically zero: this input does not reach this output at the operating point)\n",
         );
     }
-    if let Some(p) = &r.practical {
-        practical_blocks(r, p, &mut b);
+    if let Some(c) = &t.cancelled {
+        let _ = writeln!(
+            code,
+            "  (pole-zero cancellation: the factor {} of order {} cancels; order {} -> {})",
+            r.fmt(&RatFunc::from_poly(c.clone())),
+            t.full_order - t.order(),
+            t.full_order,
+            t.order()
+        );
     }
+    let rows: Vec<(String, String, String)> = t
+        .named_coefficients()
+        .into_iter()
+        .map(|(name, _, c)| (name, r.fmt(&c), coeff_value(r, &c)))
+        .collect();
+    let w = rows.iter().map(|x| x.1.chars().count()).max().unwrap_or(0);
+    for (name, expr, v) in rows {
+        if v.is_empty() {
+            let _ = writeln!(code, "  {name:<8} = {expr}");
+        } else {
+            let _ = writeln!(
+                code,
+                "  {name:<8} = {expr:<w$}  (= {v} at the nominal values)"
+            );
+        }
+    }
+    code
+}
+
+/// Each experiment's verdicts beside the joint ones.
+fn per_experiment_table(r: &Report, b: &mut Vec<Block>) {
+    if r.per_experiment.is_empty() {
+        return;
+    }
+    b.push(Block::Heading(2, "Each experiment alone".into()));
+    let mut header = vec!["parameter".to_string()];
+    header.extend(r.per_experiment.iter().map(|(n, _)| format!("`{n}`")));
+    header.push("together".into());
+    let rows = r
+        .verdicts
+        .params
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut row = vec![format!("`{}`", p.name)];
+            for (_, a) in &r.per_experiment {
+                row.push(a.params.get(i).map(verdict_cell).unwrap_or_default());
+            }
+            row.push(verdict_cell(p));
+            row
+        })
+        .collect();
+    b.push(Block::Table(header, rows));
+}
+
+fn method_blocks(r: &Report, b: &mut Vec<Block>) {
     b.push(Block::Heading(2, "Method".into()));
     b.push(Block::List(vec![
         "Exact linearisation of the compiled model (symbolic derivatives of its expression DAG), known parameters as exact rationals, estimated ones as symbols; the mass matrix kept in the descriptor matrix E, never inverted; transfer functions as ratios of determinants of sE - A and its bordered forms (fraction-free elimination), cancelled by a multivariate GCD where a common factor in s exists. A pure output delay T multiplies the responses by e^(-sT) and is observed as a coefficient of its own.".into(),
@@ -448,7 +479,6 @@ fn blocks(r: &Report) -> Vec<Block> {
         ),
         "Sign constraints: a local parameter's minimal polynomial is computed over the rationals at a random point inside the bounds and its real roots inside the bounds are counted (Sturm).".into(),
     ]));
-    b
 }
 
 /// The structural verdict beside the interval on the data.
