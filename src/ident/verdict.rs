@@ -779,32 +779,76 @@ pub fn analyse(pb: &Problem, seed: u64) -> Result<Analysis, String> {
 pub fn analyse_with(pb: &Problem, seed: u64, full: bool) -> Result<Analysis, String> {
     let prep = prep(pb)?;
     let np = prep.np;
-    let nv = np + 1;
     let mut notes = prep.notes.clone();
     let mut rng = Rng::new(seed);
     let names_s: Vec<String> = pb.names.iter().cloned().chain(["s".to_string()]).collect();
     let show = |f: &RatFunc| f.fmt(&Names(&names_s));
-
-    // Local: the generic rank at the better of two random points.
-    let x1 = prep
-        .point(&mut rng)
-        .ok_or("no random point satisfies the constraints")?;
-    let x2 = prep
-        .point(&mut rng)
-        .ok_or("no random point satisfies the constraints")?;
-    let (j1, j2) = (prep.jacobian(&x1), prep.jacobian(&x2));
-    let (r1, r2) = (j1.rank(), j2.rank());
-    let (x, jac, rank) = if r2 > r1 { (x2, j2, r2) } else { (x1, j1, r1) };
+    let (x, jac, rank) = generic_rank(&prep, &mut rng)?;
     let local: Vec<bool> = (0..np)
         .map(|i| rank_without(&jac, &[i]) + 1 == rank)
         .collect();
     let absent: Vec<bool> = (0..np)
         .map(|i| prep.rows.iter().all(|r| !r.f.uses_var(i)))
         .collect();
+    let mut params = global_verdicts(pb, &prep, &x, &local, &absent, &mut notes);
+    if params
+        .iter()
+        .any(|p| p.verdict == Verdict::Local && p.solutions.is_some())
+    {
+        count_within_bounds(pb, &prep, &mut rng, &local, &mut params, &mut notes);
+    }
+    // Combinations of the unidentifiable parameters that are identifiable.
+    let unid: Vec<usize> = (0..np).filter(|&i| !local[i] && !absent[i]).collect();
+    let combinations = if full && !unid.is_empty() {
+        find_combinations(
+            pb, &prep, &mut rng, &unid, &jac, &x, rank, &show, &mut notes,
+        )
+    } else {
+        Vec::new()
+    };
+    let if_known = if full && rank < np {
+        sets_to_measure(pb, &prep, &x, &jac, &local, np - rank, &mut notes)
+    } else {
+        Vec::new()
+    };
+    let (degree_bound, failure_probability) = schwartz_zippel(&prep, rank);
+    Ok(Analysis {
+        params,
+        rank,
+        combinations,
+        if_known,
+        degree_bound,
+        failure_probability,
+        notes,
+    })
+}
 
-    // Global: the Groebner basis at the random point.
+/// Local: the generic rank of the coefficient map's Jacobian, at the
+/// better of two random points (the point, the Jacobian, the rank).
+fn generic_rank(prep: &Prep, rng: &mut Rng) -> Result<(Vec<Fp>, Mat<Fp>, usize), String> {
+    let x1 = prep
+        .point(rng)
+        .ok_or("no random point satisfies the constraints")?;
+    let x2 = prep
+        .point(rng)
+        .ok_or("no random point satisfies the constraints")?;
+    let (j1, j2) = (prep.jacobian(&x1), prep.jacobian(&x2));
+    let (r1, r2) = (j1.rank(), j2.rank());
+    Ok(if r2 > r1 { (x2, j2, r2) } else { (x1, j1, r1) })
+}
+
+/// Global: each locally identifiable parameter's number of solutions from
+/// the Groebner basis at the random point.
+fn global_verdicts(
+    pb: &Problem,
+    prep: &Prep,
+    x: &[Fp],
+    local: &[bool],
+    absent: &[bool],
+    notes: &mut Vec<String>,
+) -> Vec<ParamResult> {
     let gb = prep
-        .system(&x, 0)
+        .system(x, 0)
         .and_then(|eqs| groebner(&eqs, MAX_PAIRS).ok());
     if gb.is_none() {
         notes.push("the Groebner basis was not completed within its limit: locally identifiable parameters are reported as local without a count".into());
@@ -813,108 +857,112 @@ pub fn analyse_with(pb: &Problem, seed: u64, full: bool) -> Result<Analysis, Str
         notes.push("internal: the system at the random point has no solution (a bad point); local verdicts only".into());
     }
     let gb = gb.filter(|g| !is_unit(g));
-    let mut params: Vec<ParamResult> = Vec::with_capacity(np);
-    let mut min_polys: Vec<Option<usize>> = vec![None; np];
-    for i in 0..np {
-        let (verdict, solutions) = if !local[i] {
-            (Verdict::Unidentifiable, None)
-        } else {
-            match gb.as_ref().and_then(|g| min_poly(g, i, MAX_MIN_POLY)) {
-                Some(mp) => {
-                    let k = distinct_roots(&mp);
-                    min_polys[i] = Some(k);
-                    if k <= 1 {
-                        (Verdict::Global, None)
-                    } else {
-                        (Verdict::Local, Some(k))
-                    }
+    (0..prep.np)
+        .map(|i| {
+            let (verdict, solutions) = if !local[i] {
+                (Verdict::Unidentifiable, None)
+            } else {
+                match gb.as_ref().and_then(|g| min_poly(g, i, MAX_MIN_POLY)) {
+                    Some(mp) => match distinct_roots(&mp) {
+                        k if k <= 1 => (Verdict::Global, None),
+                        k => (Verdict::Local, Some(k)),
+                    },
+                    None => (Verdict::Local, None),
                 }
-                None => (Verdict::Local, None),
+            };
+            ParamResult {
+                name: pb.names[i].clone(),
+                verdict,
+                solutions,
+                within_bounds: None,
+                unique_within_bounds: false,
+                absent: absent[i],
             }
-        };
-        params.push(ParamResult {
-            name: pb.names[i].clone(),
-            verdict,
-            solutions,
-            within_bounds: None,
-            unique_within_bounds: false,
-            absent: absent[i],
-        });
-    }
+        })
+        .collect()
+}
 
-    // Signs: a local parameter whose bounds leave one real solution.
-    if params
-        .iter()
-        .any(|p| p.verdict == Verdict::Local && p.solutions.is_some())
-    {
-        match point_q(pb, &prep, &mut rng) {
-            Some(xq) => match groebner(&system_q(&prep, &xq), 4000) {
-                Ok(g) if !is_unit(&g) => {
-                    let locals: Vec<usize> = (0..np).filter(|&i| local[i]).collect();
-                    for (i, p) in params.iter_mut().enumerate() {
-                        if p.verdict != Verdict::Local || p.solutions.is_none() {
-                            continue;
-                        }
-                        if let Some(mp) = min_poly(&g, i, MAX_MIN_POLY) {
-                            let k = joint_within_bounds(&g, i, &mp, &locals, pb)
-                                .unwrap_or_else(|| real_roots_in(&mp, pb.lower[i], pb.upper[i]));
-                            p.within_bounds = Some(k);
-                            p.unique_within_bounds = k == 1;
-                        }
-                    }
-                }
-                _ => notes.push(
-                    "the sign analysis over the rationals did not complete: bounds not used".into(),
-                ),
-            },
-            None => notes.push(
-                "no random point inside the bounds satisfies the constraints: bounds not used"
-                    .into(),
-            ),
-        }
-    }
-
-    // Combinations of the unidentifiable parameters that are identifiable.
-    let unid: Vec<usize> = (0..np).filter(|&i| !local[i] && !absent[i]).collect();
-    let mut combinations = Vec::new();
-    if full && !unid.is_empty() {
-        combinations = find_combinations(
-            pb, &prep, &mut rng, &unid, &jac, &x, rank, &show, &mut notes,
+/// Signs: how many of a local parameter's solutions its bounds leave,
+/// counted over the rationals at a point inside the bounds.
+fn count_within_bounds(
+    pb: &Problem,
+    prep: &Prep,
+    rng: &mut Rng,
+    local: &[bool],
+    params: &mut [ParamResult],
+    notes: &mut Vec<String>,
+) {
+    let Some(xq) = point_q(pb, prep, rng) else {
+        notes.push(
+            "no random point inside the bounds satisfies the constraints: bounds not used".into(),
         );
-    }
-
-    // Which parameters, if known, make the rest identifiable.
-    let deficiency = np - rank;
-    let mut if_known = Vec::new();
-    if full && deficiency > 0 {
-        let cand: Vec<usize> = (0..np).filter(|&i| !local[i]).collect();
-        match combinations_of(&cand, deficiency, 3000) {
-            Some(sets) => {
-                for set in sets {
-                    if rank_without(&jac, &set) != np - deficiency {
-                        continue;
-                    }
-                    // Every listed set is checked: a label is never guessed.
-                    let checked = global_given(&prep, &x, &set);
-                    if_known.push(IfKnown {
-                        parameters: set.iter().map(|&i| pb.names[i].clone()).collect(),
-                        then: checked.unwrap_or(Verdict::Local),
-                        checked: checked.is_some(),
-                    });
-                    if if_known.len() >= 60 {
-                        notes.push("more sets of parameters to measure exist than are listed".into());
-                        break;
-                    }
-                }
-            }
-            None => notes.push(format!(
-                "{deficiency} of the unidentifiable parameters must be known; too many choices to list"
-            )),
+        return;
+    };
+    let g = match groebner(&system_q(prep, &xq), 4000) {
+        Ok(g) if !is_unit(&g) => g,
+        _ => {
+            notes.push(
+                "the sign analysis over the rationals did not complete: bounds not used".into(),
+            );
+            return;
+        }
+    };
+    let locals: Vec<usize> = (0..prep.np).filter(|&i| local[i]).collect();
+    for (i, p) in params.iter_mut().enumerate() {
+        if p.verdict != Verdict::Local || p.solutions.is_none() {
+            continue;
+        }
+        if let Some(mp) = min_poly(&g, i, MAX_MIN_POLY) {
+            let k = joint_within_bounds(&g, i, &mp, &locals, pb)
+                .unwrap_or_else(|| real_roots_in(&mp, pb.lower[i], pb.upper[i]));
+            p.within_bounds = Some(k);
+            p.unique_within_bounds = k == 1;
         }
     }
+}
 
-    // Schwartz-Zippel: a maximal minor (times the denominators) of degree
-    // at most 2 r d_max + sum deg(den) must not vanish at the point.
+/// Which `deficiency` unidentifiable parameters, if known, make the rest
+/// identifiable; every listed set is checked (a label is never guessed).
+fn sets_to_measure(
+    pb: &Problem,
+    prep: &Prep,
+    x: &[Fp],
+    jac: &Mat<Fp>,
+    local: &[bool],
+    deficiency: usize,
+    notes: &mut Vec<String>,
+) -> Vec<IfKnown> {
+    let np = prep.np;
+    let cand: Vec<usize> = (0..np).filter(|&i| !local[i]).collect();
+    let Some(sets) = combinations_of(&cand, deficiency, 3000) else {
+        notes.push(format!(
+            "{deficiency} of the unidentifiable parameters must be known; too many choices to list"
+        ));
+        return Vec::new();
+    };
+    let mut if_known = Vec::new();
+    for set in sets {
+        if rank_without(jac, &set) != np - deficiency {
+            continue;
+        }
+        let checked = global_given(prep, x, &set);
+        if_known.push(IfKnown {
+            parameters: set.iter().map(|&i| pb.names[i].clone()).collect(),
+            then: checked.unwrap_or(Verdict::Local),
+            checked: checked.is_some(),
+        });
+        if if_known.len() >= 60 {
+            notes.push("more sets of parameters to measure exist than are listed".into());
+            break;
+        }
+    }
+    if_known
+}
+
+/// Schwartz-Zippel: a maximal minor (times the denominators) of degree
+/// at most 2 r d_max + sum deg(den) must not vanish at the point; the
+/// bound and the probability that it does.
+fn schwartz_zippel(prep: &Prep, rank: usize) -> (u64, f64) {
     let dmax = prep
         .rows
         .iter()
@@ -927,17 +975,7 @@ pub fn analyse_with(pb: &Problem, seed: u64, full: bool) -> Result<Analysis, Str
         .map(|r| u64::from(r.f.den.total_degree()))
         .sum();
     let degree_bound = (2 * rank as u64 * dmax.max(1) + dsum).max(1);
-    let failure_probability = degree_bound as f64 / P as f64;
-    let _ = nv;
-    Ok(Analysis {
-        params,
-        rank,
-        combinations,
-        if_known,
-        degree_bound,
-        failure_probability,
-        notes,
-    })
+    (degree_bound, degree_bound as f64 / P as f64)
 }
 
 /// The verdict of all other parameters when those in `known` are fixed at
@@ -1012,6 +1050,10 @@ fn combination_global(prep: &Prep, x: &[Fp], phi: &RatFunc) -> Option<bool> {
     Some(normal_form(&target, &g).is_zero())
 }
 
+/// A candidate combination: its text, the function, the parameters it
+/// uses and their weights (linear coefficients or exponents).
+type Candidate = (String, RatFunc, Vec<usize>, Vec<f64>);
+
 #[allow(clippy::too_many_arguments)]
 fn find_combinations(
     pb: &Problem,
@@ -1025,7 +1067,6 @@ fn find_combinations(
     notes: &mut Vec<String>,
 ) -> Vec<Combination> {
     let np = prep.np;
-    let nv = np + 1;
     let (Some(q1), Some(q2)) = (point_q_any(prep, rng), point_q_any(prep, rng)) else {
         notes.push("no rational point for the combinations".into());
         return Vec::new();
@@ -1038,139 +1079,34 @@ fn find_combinations(
     // end, preferred references first.
     let mut reversed: Vec<usize> = (0..unid.len()).rev().collect();
     reversed.sort_by_key(|&k| !pb.reference.get(unid[k]).copied().unwrap_or(false));
-    let mut out: Vec<(String, RatFunc, Vec<usize>, Vec<f64>)> = Vec::new();
-    let restrict = |vs: &[Vec<Q>]| -> Vec<Vec<Q>> {
-        vs.iter()
+    let restricted = |vs: &[Vec<Q>]| {
+        let rows: Vec<Vec<Q>> = vs
+            .iter()
             .map(|v| unid.iter().map(|&i| v[i].clone()).collect())
-            .collect()
+            .collect();
+        Mat::from_rows(&rows, unid.len())
     };
-    let mut kind = "";
-    if !na.is_empty() && canonical(&na, np) == canonical(&nb, np) {
+    let (kind, candidates) = if !na.is_empty() && canonical(&na, np) == canonical(&nb, np) {
         // Translations: identifiable linear forms w . p with N w = 0.
-        kind = "linear";
-        let a = Mat::from_rows(&restrict(&na), unid.len());
-        for w in a.null_space_ordered(&reversed) {
-            let Some(first) = w.iter().find(|c| !c.is_zero()).cloned() else {
-                continue;
-            };
-            let mut f = RatFunc::zero(nv);
-            let mut used = Vec::new();
-            let mut weights = Vec::new();
-            for (k, c) in w.iter().enumerate() {
-                if c.is_zero() {
-                    continue;
-                }
-                used.push(unid[k]);
-                let wk = c / &first;
-                weights.push(q_to_f64(&wk));
-                f = f.add(&RatFunc::var(nv, unid[k]).scale(&wk));
-            }
-            if used.len() > 1 {
-                out.push((show(&f), f, used, weights));
-            }
-        }
+        let forms = restricted(&na).null_space_ordered(&reversed);
+        ("linear", linear_forms(&forms, unid, np + 1, show))
     } else {
         // Scalings: null vectors of dc/dlog p.
-        let scale = |j: &Mat<Q>, xq: &[Q]| -> Vec<Vec<Q>> {
-            let mut m = j.clone();
-            for r in 0..m.rows {
-                for (c, xc) in xq.iter().enumerate().take(m.cols) {
-                    let v = m.get(r, c) * xc;
-                    m.set(r, c, v);
-                }
-            }
-            m.null_space()
-        };
-        let sa = scale(&ja, &q1);
-        let sb = scale(&jb, &q2);
-        if !sa.is_empty() && canonical(&sa, np) == canonical(&sb, np) {
-            kind = "monomial";
-            let a = Mat::from_rows(&restrict(&sa), unid.len());
-            for w in a.null_space_ordered(&reversed) {
-                // Integer exponents.
-                let mut den_lcm = num_bigint::BigInt::one();
-                for c in &w {
-                    den_lcm = num_integer::Integer::lcm(&den_lcm, c.denom());
-                }
-                let ints: Vec<num_bigint::BigInt> = w
-                    .iter()
-                    .map(|c| (c * Q::from_integer(den_lcm.clone())).to_integer())
-                    .collect();
-                let mut g = num_bigint::BigInt::zero();
-                for v in &ints {
-                    g = num_integer::Integer::gcd(&g, v);
-                }
-                if g.is_zero() {
-                    continue;
-                }
-                let mut f = RatFunc::one(nv);
-                let mut used = Vec::new();
-                let mut weights = Vec::new();
-                let flip = ints.iter().all(|v| !v.is_positive());
-                for (k, v) in ints.iter().enumerate() {
-                    let e: i64 = num_traits::ToPrimitive::to_i64(&(v / &g)).unwrap_or(0);
-                    if e == 0 {
-                        continue;
-                    }
-                    used.push(unid[k]);
-                    weights.push(if flip { -e as f64 } else { e as f64 });
-                    if let Some(t) = RatFunc::var(nv, unid[k]).powi(e as i32) {
-                        f = f.mul(&t);
-                    }
-                }
-                // Positive exponents first: flip an all-negative monomial.
-                if f.num.is_constant()
-                    && let Some(inv) = f.inv()
-                {
-                    f = inv;
-                }
-                if used.len() > 1 {
-                    out.push((show(&f), f, used, weights));
-                }
-            }
+        let sa = log_null_space(&ja, &q1);
+        let sb = log_null_space(&jb, &q2);
+        if sa.is_empty() || canonical(&sa, np) != canonical(&sb, np) {
+            return coefficient_combinations(pb, prep, unid, show);
         }
-    }
-    if kind.is_empty() {
-        // Neither: the coefficients in which they occur are what is identifiable.
-        let mut res = Vec::new();
-        for r in prep.rows.iter().filter(|r| !r.constraint) {
-            let used: Vec<usize> = unid.iter().copied().filter(|&i| r.f.uses_var(i)).collect();
-            if used.is_empty() {
-                continue;
-            }
-            res.push(Combination {
-                expr: format!("{} = {}", r.label, show(&r.f)),
-                parameters: used.iter().map(|&i| pb.names[i].clone()).collect(),
-                kind: "coefficient".into(),
-                weights: Vec::new(),
-                global: Some(true),
-            });
-        }
-        return res;
-    }
+        let exps = restricted(&sa).null_space_ordered(&reversed);
+        ("monomial", monomials(&exps, unid, np + 1, show))
+    };
     let mut res = Vec::new();
-    for (expr, f, used, weights) in out {
+    for (expr, f, used, weights) in candidates {
         // Check: its gradient adds no rank (locally identifiable) ...
-        let mut m = jac.clone();
-        let mut row = Vec::with_capacity(np);
-        let ok = (|| {
-            let n = PP::from(&f.num)?;
-            let d = PP::from(&f.den)?;
-            let (nx, dx) = (n.eval(x), d.eval(x));
-            if dx.is_zero() {
-                return None;
-            }
-            let d2 = dx.mul(&dx).inv();
-            for i in 0..np {
-                let dn = PP::from(&f.num.deriv(i))?.eval(x);
-                let dd = PP::from(&f.den.deriv(i))?.eval(x);
-                row.push(dn.mul(&dx).sub(&nx.mul(&dd)).mul(&d2));
-            }
-            Some(())
-        })();
-        if ok.is_none() {
+        let Some(row) = gradient_at(&f, x, np) else {
             continue;
-        }
+        };
+        let mut m = jac.clone();
         m.push_row(&row);
         if m.rank() != rank {
             notes.push(format!(
@@ -1189,6 +1125,159 @@ fn find_combinations(
         });
     }
     res
+}
+
+/// The linear forms sum_k w_k p_k of the null vectors `forms` (over the
+/// parameters `unid`), scaled so the first weight is 1.
+fn linear_forms(
+    forms: &[Vec<Q>],
+    unid: &[usize],
+    nv: usize,
+    show: &dyn Fn(&RatFunc) -> String,
+) -> Vec<Candidate> {
+    let mut out = Vec::new();
+    for w in forms {
+        let Some(first) = w.iter().find(|c| !c.is_zero()).cloned() else {
+            continue;
+        };
+        let mut f = RatFunc::zero(nv);
+        let mut used = Vec::new();
+        let mut weights = Vec::new();
+        for (k, c) in w.iter().enumerate() {
+            if c.is_zero() {
+                continue;
+            }
+            used.push(unid[k]);
+            let wk = c / &first;
+            weights.push(q_to_f64(&wk));
+            f = f.add(&RatFunc::var(nv, unid[k]).scale(&wk));
+        }
+        if used.len() > 1 {
+            out.push((show(&f), f, used, weights));
+        }
+    }
+    out
+}
+
+/// Null vectors of the Jacobian with respect to log p (columns times p).
+fn log_null_space(j: &Mat<Q>, xq: &[Q]) -> Vec<Vec<Q>> {
+    let mut m = j.clone();
+    for r in 0..m.rows {
+        for (c, xc) in xq.iter().enumerate().take(m.cols) {
+            let v = m.get(r, c) * xc;
+            m.set(r, c, v);
+        }
+    }
+    m.null_space()
+}
+
+/// The monomials prod_k p_k^e_k of the null vectors `exps` (over the
+/// parameters `unid`), with integer exponents, positive ones first.
+fn monomials(
+    exps: &[Vec<Q>],
+    unid: &[usize],
+    nv: usize,
+    show: &dyn Fn(&RatFunc) -> String,
+) -> Vec<Candidate> {
+    let mut out = Vec::new();
+    for w in exps {
+        let Some(ints) = integer_exponents(w) else {
+            continue;
+        };
+        let mut f = RatFunc::one(nv);
+        let mut used = Vec::new();
+        let mut weights = Vec::new();
+        let flip = ints.iter().all(|&v| v <= 0);
+        for (k, &e) in ints.iter().enumerate() {
+            if e == 0 {
+                continue;
+            }
+            used.push(unid[k]);
+            weights.push(if flip { -e as f64 } else { e as f64 });
+            if let Some(t) = RatFunc::var(nv, unid[k]).powi(e as i32) {
+                f = f.mul(&t);
+            }
+        }
+        // Positive exponents first: flip an all-negative monomial.
+        if f.num.is_constant()
+            && let Some(inv) = f.inv()
+        {
+            f = inv;
+        }
+        if used.len() > 1 {
+            out.push((show(&f), f, used, weights));
+        }
+    }
+    out
+}
+
+/// A rational null vector as the smallest integer vector along it; None
+/// when it is zero.
+fn integer_exponents(w: &[Q]) -> Option<Vec<i64>> {
+    let mut den_lcm = num_bigint::BigInt::one();
+    for c in w {
+        den_lcm = num_integer::Integer::lcm(&den_lcm, c.denom());
+    }
+    let ints: Vec<num_bigint::BigInt> = w
+        .iter()
+        .map(|c| (c * Q::from_integer(den_lcm.clone())).to_integer())
+        .collect();
+    let mut g = num_bigint::BigInt::zero();
+    for v in &ints {
+        g = num_integer::Integer::gcd(&g, v);
+    }
+    if g.is_zero() {
+        return None;
+    }
+    Some(
+        ints.iter()
+            .map(|v| num_traits::ToPrimitive::to_i64(&(v / &g)).unwrap_or(0))
+            .collect(),
+    )
+}
+
+/// Neither translations nor scalings: the coefficients in which the
+/// unidentifiable parameters occur are what is identifiable.
+fn coefficient_combinations(
+    pb: &Problem,
+    prep: &Prep,
+    unid: &[usize],
+    show: &dyn Fn(&RatFunc) -> String,
+) -> Vec<Combination> {
+    let mut res = Vec::new();
+    for r in prep.rows.iter().filter(|r| !r.constraint) {
+        let used: Vec<usize> = unid.iter().copied().filter(|&i| r.f.uses_var(i)).collect();
+        if used.is_empty() {
+            continue;
+        }
+        res.push(Combination {
+            expr: format!("{} = {}", r.label, show(&r.f)),
+            parameters: used.iter().map(|&i| pb.names[i].clone()).collect(),
+            kind: "coefficient".into(),
+            weights: Vec::new(),
+            global: Some(true),
+        });
+    }
+    res
+}
+
+/// The gradient of f = num / den at the point x (mod p); None where it is
+/// not defined there.
+fn gradient_at(f: &RatFunc, x: &[Fp], np: usize) -> Option<Vec<Fp>> {
+    let n = PP::from(&f.num)?;
+    let d = PP::from(&f.den)?;
+    let (nx, dx) = (n.eval(x), d.eval(x));
+    if dx.is_zero() {
+        return None;
+    }
+    let d2 = dx.mul(&dx).inv();
+    let mut row = Vec::with_capacity(np);
+    for i in 0..np {
+        let dn = PP::from(&f.num.deriv(i))?.eval(x);
+        let dd = PP::from(&f.den.deriv(i))?.eval(x);
+        row.push(dn.mul(&dx).sub(&nx.mul(&dd)).mul(&d2));
+    }
+    Some(row)
 }
 
 /// A rational point (bounds ignored) on the constraints.
