@@ -213,8 +213,44 @@ fn rest_value_is_valid(
 
 /// Analyses the session's model (each experiment's variant compiled once).
 pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
-    let source = session.source();
     let first = compile_one(session, opts, opts.experiments.first().map(String::as_str))?;
+    let experiments = experiment_list(&first, opts, &session.source().name)?;
+    // The session compiles each variant once: asking again is a lookup.
+    let compiled = experiments
+        .iter()
+        .map(|e| compile_one(session, opts, e.as_deref()))
+        .collect::<Result<Vec<_>>>()?;
+    let m0 = &compiled[0].model;
+    let params = unknowns(m0, opts, &session.source().name)?;
+    let syms = Symbols {
+        names: params.iter().map(|p| p.name.clone()).collect(),
+        lower: params.iter().map(|p| p.lower).collect(),
+        upper: params.iter().map(|p| p.upper).collect(),
+        nominal: params.iter().map(|p| p.nominal).collect(),
+    };
+    let lin_opts = LinOptions {
+        outputs: opts.outputs.clone(),
+        rest: rest_values(m0, &opts.rest)?,
+    };
+    let mut exps = Vec::new();
+    for (c, e) in compiled.iter().zip(&experiments) {
+        let name = e.clone().unwrap_or_else(|| c.model.name.clone());
+        exps.extend(linearised_entries(&c.model, &name, &syms, &lin_opts)?);
+    }
+    finish(
+        m0.name.clone(),
+        m0.title.clone(),
+        m0.subject.clone(),
+        params,
+        syms,
+        exps,
+        opts.seed,
+    )
+}
+
+/// The experiments to analyse: those asked for (each once, each in the
+/// model), else every experiment of the model, else the model alone.
+fn experiment_list(first: &Compiled, opts: &Options, source: &str) -> Result<Vec<Option<String>>> {
     let experiments: Vec<Option<String>> = if !opts.experiments.is_empty() {
         opts.experiments.iter().cloned().map(Some).collect()
     } else if first.experiments.is_empty() {
@@ -233,22 +269,16 @@ pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
     for e in experiments.iter().flatten() {
         if !first.experiments.contains(e) {
             return Err(Error::msg(format!(
-                "ident: no experiment `{e}` in {} (experiments: {})",
-                source.name,
+                "ident: no experiment `{e}` in {source} (experiments: {})",
                 first.experiments.join(", ")
             )));
         }
     }
-    let mut compiled = Vec::with_capacity(experiments.len());
-    for e in &experiments {
-        if e.as_deref() == opts.experiments.first().map(String::as_str) && compiled.is_empty() {
-            compiled.push(first.clone());
-        } else {
-            compiled.push(compile_one(session, opts, e.as_deref())?);
-        }
-    }
-    // The symbols: estimated parameters (and those asked to be), by name.
-    let m0 = &compiled[0].model;
+    Ok(experiments)
+}
+
+/// The symbols: estimated parameters and the known ones asked to be.
+fn unknowns(m0: &crate::ir::Model, opts: &Options, source: &str) -> Result<Vec<ParamInfo>> {
     for name in &opts.estimate {
         if m0.param_index(name).is_none() {
             let known: Vec<&str> = m0
@@ -263,115 +293,103 @@ pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
             )));
         }
     }
-    let mut params: Vec<ParamInfo> = Vec::new();
-    for p in &m0.params {
-        let asked = opts.estimate.contains(&p.name);
-        match &p.role {
-            Role::Estimated { lower, upper, .. } => params.push(ParamInfo {
-                name: p.name.clone(),
-                unit: p.unit.text.clone(),
-                scale: p.unit.scale,
-                lower: *lower,
-                upper: *upper,
-                nominal: p.value,
-                made_unknown: false,
-            }),
-            Role::Known if asked => params.push(ParamInfo {
-                name: p.name.clone(),
-                unit: p.unit.text.clone(),
-                scale: p.unit.scale,
-                lower: f64::NEG_INFINITY,
-                upper: f64::INFINITY,
-                nominal: p.value,
-                made_unknown: true,
-            }),
-            Role::Known => {}
-        }
-    }
+    let info = |p: &crate::ir::Param, lower: f64, upper: f64, made_unknown: bool| ParamInfo {
+        name: p.name.clone(),
+        unit: p.unit.text.clone(),
+        scale: p.unit.scale,
+        lower,
+        upper,
+        nominal: p.value,
+        made_unknown,
+    };
+    let params: Vec<ParamInfo> = m0
+        .params
+        .iter()
+        .filter_map(|p| match &p.role {
+            Role::Estimated { lower, upper, .. } => Some(info(p, *lower, *upper, false)),
+            Role::Known if opts.estimate.contains(&p.name) => {
+                Some(info(p, f64::NEG_INFINITY, f64::INFINITY, true))
+            }
+            Role::Known => None,
+        })
+        .collect();
     if params.is_empty() {
         return Err(Error::msg(format!(
-            "ident: {} has no parameter to estimate: declare one with `estimate NAME ...` or name known ones with --estimate",
-            source.name
+            "ident: {source} has no parameter to estimate: declare one with `estimate NAME ...` or name known ones with --estimate"
         )));
     }
-    let syms = Symbols {
-        names: params.iter().map(|p| p.name.clone()).collect(),
-        lower: params.iter().map(|p| p.lower).collect(),
-        upper: params.iter().map(|p| p.upper).collect(),
-        nominal: params.iter().map(|p| p.nominal).collect(),
-    };
-    let mut rest: Vec<(String, f64)> = Vec::new();
-    for r in &opts.rest {
-        let (name, value) = crate::syntax::split_assignment(r).ok_or_else(|| {
-            Error::msg(format!(
-                "ident: --rest {r}: expected NAME=VALUE with a unit (theta=126deg)"
-            ))
-        })?;
-        let (v, unit) = crate::syntax::parse_quantity(value)
-            .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-        rest_value_is_valid(m0, name, v, unit.as_ref())
-            .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-        rest.push((name.to_string(), v));
-    }
-    let lin_opts = LinOptions {
-        outputs: opts.outputs.clone(),
-        rest,
-    };
-    let mut exps = Vec::new();
-    for (c, e) in compiled.iter().zip(&experiments) {
-        let m = &c.model;
-        let sym_of_param: Vec<Option<usize>> = m
-            .params
-            .iter()
-            .map(|p| syms.names.iter().position(|n| *n == p.name))
-            .collect();
-        let name = e.clone().unwrap_or_else(|| m.name.clone());
-        let (op, lins) = linearise::linearise(m, &syms, &sym_of_param, &lin_opts)
-            .map_err(|x| err(format!("{name}: {x}")))?;
-        let state_units: Vec<(f64, String)> = m
-            .states
-            .iter()
-            .map(|s| {
-                if s.unit.dim == Dim::ANGLE {
-                    (180.0 / std::f64::consts::PI, "deg".to_string())
-                } else if s.unit.dim == Dim::ANGULAR_VELOCITY {
-                    (180.0 / std::f64::consts::PI, "deg/s".to_string())
-                } else {
-                    (1.0, s.unit.text.clone())
-                }
-            })
-            .collect();
-        // One entry per side of a switching surface the experiment visits;
-        // the static balance and readings belong to the first.
-        for (k, lin) in lins.into_iter().enumerate() {
+    Ok(params)
+}
+
+/// The `--rest NAME=VALUE` states, in SI units, each checked.
+fn rest_values(m0: &crate::ir::Model, rest: &[String]) -> Result<Vec<(String, f64)>> {
+    rest.iter()
+        .map(|r| {
+            let (name, value) = crate::syntax::split_assignment(r).ok_or_else(|| {
+                Error::msg(format!(
+                    "ident: --rest {r}: expected NAME=VALUE with a unit (theta=126deg)"
+                ))
+            })?;
+            let (v, unit) = crate::syntax::parse_quantity(value)
+                .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
+            rest_value_is_valid(m0, name, v, unit.as_ref())
+                .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
+            Ok((name.to_string(), v))
+        })
+        .collect()
+}
+
+/// One experiment linearised: an entry per side of a switching surface
+/// it visits, the static balance and readings with the first.
+fn linearised_entries(
+    m: &crate::ir::Model,
+    name: &str,
+    syms: &Symbols,
+    lin_opts: &LinOptions,
+) -> Result<Vec<Experiment>> {
+    let sym_of_param: Vec<Option<usize>> = m
+        .params
+        .iter()
+        .map(|p| syms.names.iter().position(|n| *n == p.name))
+        .collect();
+    let (op, lins) = linearise::linearise(m, syms, &sym_of_param, lin_opts)
+        .map_err(|x| err(format!("{name}: {x}")))?;
+    let state_units: Vec<(f64, String)> = m
+        .states
+        .iter()
+        .map(|s| {
+            if s.unit.dim == Dim::ANGLE {
+                (180.0 / std::f64::consts::PI, "deg".to_string())
+            } else if s.unit.dim == Dim::ANGULAR_VELOCITY {
+                (180.0 / std::f64::consts::PI, "deg/s".to_string())
+            } else {
+                (1.0, s.unit.text.clone())
+            }
+        })
+        .collect();
+    Ok(lins
+        .into_iter()
+        .enumerate()
+        .map(|(k, lin)| {
             let mut op = op.clone();
             if k > 0 {
                 op.static_eqs.clear();
                 op.static_readings.clear();
             }
             let tfs = tf::transfer_functions(&lin, syms.nv(), syms.s());
-            exps.push(Experiment {
+            Experiment {
                 name: match &lin.side {
                     Some(side) => format!("{name} [{side}]"),
-                    None => name.clone(),
+                    None => name.to_string(),
                 },
                 op,
                 lin,
                 tfs,
                 state_units: state_units.clone(),
                 notes: Vec::new(),
-            });
-        }
-    }
-    finish(
-        m0.name.clone(),
-        m0.title.clone(),
-        m0.subject.clone(),
-        params,
-        syms,
-        exps,
-        opts.seed,
-    )
+            }
+        })
+        .collect())
 }
 
 fn coefficient_rows(e: &Experiment, multi: bool) -> Vec<(String, RatFunc)> {
