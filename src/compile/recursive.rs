@@ -19,6 +19,7 @@
 //! parent's rate about c: v = v_p + S (q' - w_p).
 
 use super::Ctx;
+use super::mechanics::{JointGeom, MassElement};
 use crate::ir::expr::{Node, NodeId};
 use crate::syntax::ast::JointKind;
 
@@ -226,180 +227,269 @@ impl Ctx<'_> {
                     .unwrap_or(usize::MAX)
             })
             .collect();
-        let geoms: Vec<_> = bodies
+        let geoms: Vec<JointGeom> = bodies
             .iter()
             .map(|b| self.mech.joints[b.joint].clone())
             .collect();
         let tau: Vec<NodeId> = bodies.iter().map(|b| self.forces[b.joint]).collect();
         let mut p = Plain { dag: &mut self.dag };
+        let mut kin = Kinematics::new(&mut p, bodies.len());
+        for (i, b) in bodies.iter().enumerate() {
+            let own = masses.iter().filter(|e| e.seg == seg_of[i]);
+            kin.body(&mut p, i, b, &geoms[i], n, own, (gx, gy));
+        }
+        let art = inward(&mut p, n, &bodies, &mut kin, &tau);
+        let qdd = accelerations(&mut p, n, &bodies, &kin, &art, (gx, gy));
         let z = p.k(0.0);
-        let nb = bodies.len();
-        // Outward: frames, joint axes, velocities, bias accelerations.
-        let mut phi = vec![z; nb];
-        let mut origin = vec![(z, z); nb];
-        let mut axis = vec![[z; 3]; nb];
-        let mut vel = vec![[z; 3]; nb];
-        let mut bias = vec![[z; 3]; nb];
-        let mut rho = vec![z; nb];
-        let mut inertia = vec![[[z; 3]; 3]; nb];
-        let mut kinetic = z;
-        let mut potential = z;
-        let mut grav_force = vec![[z; 3]; nb];
-        for (i, b) in bodies.iter().enumerate() {
-            let g = &geoms[i];
-            let q = p.dag.state(b.joint);
-            let qd = p.dag.state(n + b.joint);
-            let (pphi, po, pv) = match b.parent {
-                Some(k) => (phi[k], origin[k], vel[k]),
-                None => (b.parent_phi, (z, z), [z; 3]),
-            };
-            let (ps, pc) = (p.sin(pphi), p.cos(pphi));
-            let (o, s) = match g.axis {
-                None => {
-                    let c = p.world(po, ps, pc, g.pu, g.pv);
-                    let base = if b.absolute { z } else { pphi };
-                    let a = p.add(base, q);
-                    phi[i] = p.add(a, g.offset);
-                    let ny = p.neg(c.0);
-                    (c, [p.k(1.0), c.1, ny])
-                }
-                Some(beta) => {
-                    let (cb, sb) = (p.cos(beta), p.sin(beta));
-                    let qc = p.mul(q, cb);
-                    let qs = p.mul(q, sb);
-                    let u = p.add(g.pu, qc);
-                    let v = p.add(g.pv, qs);
-                    let o = p.world(po, ps, pc, u, v);
-                    let e = p.world((z, z), ps, pc, cb, sb);
-                    phi[i] = p.add(pphi, g.offset);
-                    (o, [z, e.0, e.1])
-                }
-            };
-            origin[i] = o;
-            axis[i] = s;
-            rho[i] = if b.absolute { p.sub(qd, pv[0]) } else { qd };
-            vel[i] = p.axpy(pv, rho[i], s);
-            let vs = p.cross_motion(pv, s);
-            bias[i] = [z, p.mul(vs[1], rho[i]), p.mul(vs[2], rho[i])];
-            // Spatial inertia of the segment's mass elements about the origin.
-            let (fs, fc) = (p.sin(phi[i]), p.cos(phi[i]));
-            let mut m3 = [[z; 3]; 3];
-            let mut fg = [z; 3];
-            for e in masses.iter().filter(|e| e.seg == seg_of[i]) {
-                let (px, py) = p.world(o, fs, fc, e.u, e.v);
-                let mx = p.mul(e.mass, px);
-                let my = p.mul(e.mass, py);
-                let r2 = {
-                    let a = p.mul(px, mx);
-                    let b = p.mul(py, my);
-                    p.add(a, b)
-                };
-                let i00 = p.add(e.inertia, r2);
-                m3[0][0] = p.add(m3[0][0], i00);
-                m3[0][1] = p.sub(m3[0][1], my);
-                m3[0][2] = p.add(m3[0][2], mx);
-                m3[1][1] = p.add(m3[1][1], e.mass);
-                // Gravity: the force m g at p, its moment about the origin.
-                let fx = p.mul(e.mass, gx);
-                let fy = p.mul(e.mass, gy);
-                let a = p.mul(px, fy);
-                let bb = p.mul(py, fx);
-                let nm = p.sub(a, bb);
-                fg = [p.add(fg[0], nm), p.add(fg[1], fx), p.add(fg[2], fy)];
-                let gxp = p.mul(fx, px);
-                let gyp = p.mul(fy, py);
-                let w = p.add(gxp, gyp);
-                potential = p.sub(potential, w);
-            }
-            m3[1][0] = m3[0][1];
-            m3[2][0] = m3[0][2];
-            m3[2][2] = m3[1][1];
-            inertia[i] = m3;
-            grav_force[i] = fg;
-            let h = p.mat_vec(&m3, vel[i]);
-            let e2 = p.dot(vel[i], h);
-            let half = p.k(0.5);
-            let e = p.mul(half, e2);
-            kinetic = p.add(kinetic, e);
-        }
-        // Inward: articulated inertias and forces, and the gravity torques.
-        let mut ia: Vec<M3> = inertia.clone();
-        let mut pa: Vec<V3> = (0..nb)
-            .map(|i| {
-                let h = p.mat_vec(&inertia[i], vel[i]);
-                p.cross_force(vel[i], h)
-            })
-            .collect();
-        let mut u_vec = vec![[z; 3]; nb];
-        let mut d = vec![z; nb];
-        let mut u = vec![z; nb];
-        let mut grav = vec![z; n];
-        for i in (0..nb).rev() {
-            let s = axis[i];
-            u_vec[i] = p.mat_vec(&ia[i], s);
-            d[i] = p.dot(s, u_vec[i]);
-            let sp = p.dot(s, pa[i]);
-            u[i] = p.sub(tau[i], sp);
-            let qg = p.dot(s, grav_force[i]);
-            grav[bodies[i].joint] = qg;
-            let Some(k) = bodies[i].parent else { continue };
-            let mut child = [[z; 3]; 3];
-            for r in 0..3 {
-                for c in r..3 {
-                    let uu = p.mul(u_vec[i][r], u_vec[i][c]);
-                    let t = p.div(uu, d[i]);
-                    child[r][c] = p.sub(ia[i][r][c], t);
-                    child[c][r] = child[r][c];
-                }
-            }
-            let ic = p.mat_vec(&child, bias[i]);
-            let uud = p.div(u[i], d[i]);
-            let mut fwd = p.vadd(pa[i], ic);
-            fwd = p.axpy(fwd, uud, u_vec[i]);
-            let mut gf = grav_force[i];
-            if bodies[i].absolute {
-                // A^T = 1 - e_w S^T: the parent does not take the torque
-                // on the child's own angle.
-                fwd[0] = p.sub(fwd[0], tau[i]);
-                gf[0] = p.sub(gf[0], qg);
-            }
-            for r in 0..3 {
-                for c in 0..3 {
-                    ia[k][r][c] = p.add(ia[k][r][c], child[r][c]);
-                }
-            }
-            pa[k] = p.vadd(pa[k], fwd);
-            grav_force[k] = p.vadd(grav_force[k], gf);
-        }
-        // Outward: accelerations, from the base accelerating against gravity.
-        let ngx = p.neg(gx);
-        let ngy = p.neg(gy);
-        let base = [z, ngx, ngy];
-        let mut acc = vec![[z; 3]; nb];
-        let mut qdd = vec![z; n];
-        for (i, b) in bodies.iter().enumerate() {
-            let ap = b.parent.map(|k| acc[k]).unwrap_or(base);
-            let mut a = p.vadd(ap, bias[i]);
-            if b.absolute {
-                let t = p.neg(ap[0]);
-                a = p.axpy(a, t, axis[i]);
-            }
-            let ua = p.dot(u_vec[i], a);
-            let num = p.sub(u[i], ua);
-            let x = p.div(num, d[i]);
-            qdd[b.joint] = x;
-            acc[i] = p.axpy(a, x, axis[i]);
-        }
         let mut pivots = vec![z; n];
         for (i, b) in bodies.iter().enumerate() {
-            pivots[b.joint] = d[i];
+            pivots[b.joint] = art.d[i];
         }
         Recursion {
             accelerations: qdd,
             pivots,
-            kinetic,
-            potential,
-            gravity: grav,
+            kinetic: kin.kinetic,
+            potential: kin.potential,
+            gravity: art.gravity,
         }
     }
+}
+
+/// The first outward pass: each body's frame, joint axis, velocity, bias
+/// acceleration, spatial inertia about its origin and gravity force, and
+/// the energies.
+struct Kinematics {
+    z: NodeId,
+    phi: Vec<NodeId>,
+    origin: Vec<(NodeId, NodeId)>,
+    axis: Vec<V3>,
+    vel: Vec<V3>,
+    bias: Vec<V3>,
+    inertia: Vec<M3>,
+    grav_force: Vec<V3>,
+    kinetic: NodeId,
+    potential: NodeId,
+}
+
+impl Kinematics {
+    fn new(p: &mut Plain, nb: usize) -> Kinematics {
+        let z = p.k(0.0);
+        Kinematics {
+            z,
+            phi: vec![z; nb],
+            origin: vec![(z, z); nb],
+            axis: vec![[z; 3]; nb],
+            vel: vec![[z; 3]; nb],
+            bias: vec![[z; 3]; nb],
+            inertia: vec![[[z; 3]; 3]; nb],
+            grav_force: vec![[z; 3]; nb],
+            kinetic: z,
+            potential: z,
+        }
+    }
+
+    /// Body i (its parent done): frame and motion, then its mass elements.
+    #[allow(clippy::too_many_arguments)]
+    fn body<'e>(
+        &mut self,
+        p: &mut Plain,
+        i: usize,
+        b: &Body,
+        g: &JointGeom,
+        n: usize,
+        own: impl Iterator<Item = &'e MassElement>,
+        gravity: (NodeId, NodeId),
+    ) {
+        let z = self.z;
+        let q = p.dag.state(b.joint);
+        let qd = p.dag.state(n + b.joint);
+        let (pphi, po, pv) = match b.parent {
+            Some(k) => (self.phi[k], self.origin[k], self.vel[k]),
+            None => (b.parent_phi, (z, z), [z; 3]),
+        };
+        let (ps, pc) = (p.sin(pphi), p.cos(pphi));
+        let (o, s) = match g.axis {
+            None => {
+                let c = p.world(po, ps, pc, g.pu, g.pv);
+                let base = if b.absolute { z } else { pphi };
+                let a = p.add(base, q);
+                self.phi[i] = p.add(a, g.offset);
+                let ny = p.neg(c.0);
+                (c, [p.k(1.0), c.1, ny])
+            }
+            Some(beta) => {
+                let (cb, sb) = (p.cos(beta), p.sin(beta));
+                let qc = p.mul(q, cb);
+                let qs = p.mul(q, sb);
+                let u = p.add(g.pu, qc);
+                let v = p.add(g.pv, qs);
+                let o = p.world(po, ps, pc, u, v);
+                let e = p.world((z, z), ps, pc, cb, sb);
+                self.phi[i] = p.add(pphi, g.offset);
+                (o, [z, e.0, e.1])
+            }
+        };
+        self.origin[i] = o;
+        self.axis[i] = s;
+        let rho = if b.absolute { p.sub(qd, pv[0]) } else { qd };
+        self.vel[i] = p.axpy(pv, rho, s);
+        let vs = p.cross_motion(pv, s);
+        self.bias[i] = [z, p.mul(vs[1], rho), p.mul(vs[2], rho)];
+        self.masses(p, i, own, gravity);
+    }
+
+    /// Spatial inertia of body i's mass elements about its origin, the
+    /// gravity force m g at each and its moment, and the energies.
+    fn masses<'e>(
+        &mut self,
+        p: &mut Plain,
+        i: usize,
+        own: impl Iterator<Item = &'e MassElement>,
+        (gx, gy): (NodeId, NodeId),
+    ) {
+        let z = self.z;
+        let o = self.origin[i];
+        let (fs, fc) = (p.sin(self.phi[i]), p.cos(self.phi[i]));
+        let mut m3 = [[z; 3]; 3];
+        let mut fg = [z; 3];
+        for e in own {
+            let (px, py) = p.world(o, fs, fc, e.u, e.v);
+            let mx = p.mul(e.mass, px);
+            let my = p.mul(e.mass, py);
+            let r2 = {
+                let a = p.mul(px, mx);
+                let b = p.mul(py, my);
+                p.add(a, b)
+            };
+            let i00 = p.add(e.inertia, r2);
+            m3[0][0] = p.add(m3[0][0], i00);
+            m3[0][1] = p.sub(m3[0][1], my);
+            m3[0][2] = p.add(m3[0][2], mx);
+            m3[1][1] = p.add(m3[1][1], e.mass);
+            // Gravity: the force m g at p, its moment about the origin.
+            let fx = p.mul(e.mass, gx);
+            let fy = p.mul(e.mass, gy);
+            let a = p.mul(px, fy);
+            let bb = p.mul(py, fx);
+            let nm = p.sub(a, bb);
+            fg = [p.add(fg[0], nm), p.add(fg[1], fx), p.add(fg[2], fy)];
+            let gxp = p.mul(fx, px);
+            let gyp = p.mul(fy, py);
+            let w = p.add(gxp, gyp);
+            self.potential = p.sub(self.potential, w);
+        }
+        m3[1][0] = m3[0][1];
+        m3[2][0] = m3[0][2];
+        m3[2][2] = m3[1][1];
+        self.inertia[i] = m3;
+        self.grav_force[i] = fg;
+        let h = p.mat_vec(&m3, self.vel[i]);
+        let e2 = p.dot(self.vel[i], h);
+        let half = p.k(0.5);
+        let e = p.mul(half, e2);
+        self.kinetic = p.add(self.kinetic, e);
+    }
+}
+
+/// The inward pass's results per body: U = I^A S, D = S^T U, u = tau -
+/// S^T p^A; and the generalized gravity force per coordinate.
+struct Articulated {
+    u_vec: Vec<V3>,
+    d: Vec<NodeId>,
+    u: Vec<NodeId>,
+    gravity: Vec<NodeId>,
+}
+
+/// Inward: articulated inertias and forces, and the gravity torques.
+fn inward(
+    p: &mut Plain,
+    n: usize,
+    bodies: &[Body],
+    kin: &mut Kinematics,
+    tau: &[NodeId],
+) -> Articulated {
+    let (z, nb) = (kin.z, bodies.len());
+    let mut ia: Vec<M3> = kin.inertia.clone();
+    let mut pa: Vec<V3> = (0..nb)
+        .map(|i| {
+            let h = p.mat_vec(&kin.inertia[i], kin.vel[i]);
+            p.cross_force(kin.vel[i], h)
+        })
+        .collect();
+    let mut art = Articulated {
+        u_vec: vec![[z; 3]; nb],
+        d: vec![z; nb],
+        u: vec![z; nb],
+        gravity: vec![z; n],
+    };
+    let grav_force = &mut kin.grav_force;
+    for i in (0..nb).rev() {
+        let s = kin.axis[i];
+        art.u_vec[i] = p.mat_vec(&ia[i], s);
+        art.d[i] = p.dot(s, art.u_vec[i]);
+        let sp = p.dot(s, pa[i]);
+        art.u[i] = p.sub(tau[i], sp);
+        let qg = p.dot(s, grav_force[i]);
+        art.gravity[bodies[i].joint] = qg;
+        let Some(k) = bodies[i].parent else { continue };
+        let mut child = [[z; 3]; 3];
+        for r in 0..3 {
+            for c in r..3 {
+                let uu = p.mul(art.u_vec[i][r], art.u_vec[i][c]);
+                let t = p.div(uu, art.d[i]);
+                child[r][c] = p.sub(ia[i][r][c], t);
+                child[c][r] = child[r][c];
+            }
+        }
+        let ic = p.mat_vec(&child, kin.bias[i]);
+        let uud = p.div(art.u[i], art.d[i]);
+        let mut fwd = p.vadd(pa[i], ic);
+        fwd = p.axpy(fwd, uud, art.u_vec[i]);
+        let mut gf = grav_force[i];
+        if bodies[i].absolute {
+            // A^T = 1 - e_w S^T: the parent does not take the torque
+            // on the child's own angle.
+            fwd[0] = p.sub(fwd[0], tau[i]);
+            gf[0] = p.sub(gf[0], qg);
+        }
+        for r in 0..3 {
+            for c in 0..3 {
+                ia[k][r][c] = p.add(ia[k][r][c], child[r][c]);
+            }
+        }
+        pa[k] = p.vadd(pa[k], fwd);
+        grav_force[k] = p.vadd(grav_force[k], gf);
+    }
+    art
+}
+
+/// Outward: accelerations, from the base accelerating against gravity.
+fn accelerations(
+    p: &mut Plain,
+    n: usize,
+    bodies: &[Body],
+    kin: &Kinematics,
+    art: &Articulated,
+    (gx, gy): (NodeId, NodeId),
+) -> Vec<NodeId> {
+    let z = kin.z;
+    let ngx = p.neg(gx);
+    let ngy = p.neg(gy);
+    let base = [z, ngx, ngy];
+    let mut acc = vec![[z; 3]; bodies.len()];
+    let mut qdd = vec![z; n];
+    for (i, b) in bodies.iter().enumerate() {
+        let ap = b.parent.map(|k| acc[k]).unwrap_or(base);
+        let mut a = p.vadd(ap, kin.bias[i]);
+        if b.absolute {
+            let t = p.neg(ap[0]);
+            a = p.axpy(a, t, kin.axis[i]);
+        }
+        let ua = p.dot(art.u_vec[i], a);
+        let num = p.sub(art.u[i], ua);
+        let x = p.div(num, art.d[i]);
+        qdd[b.joint] = x;
+        acc[i] = p.axpy(a, x, kin.axis[i]);
+    }
+    qdd
 }
