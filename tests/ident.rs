@@ -12,7 +12,7 @@ use msk::eval::{FrictionMode, Modes};
 use msk::ident::field::{Fp, Mat, Rng, ratfunc_mod};
 use msk::ident::poly::{Names, RatFunc};
 use msk::ident::verdict::Verdict;
-use msk::ident::{self, LinearSystem, Options, Report, analyse_linear, analyse_path};
+use msk::ident::{self, Options, Report, analyse_path};
 use msk::ir::expr::Node;
 use msk::session::Session;
 use serde_json::Value;
@@ -210,61 +210,10 @@ fn classical_hill_force_alone_gives_ratios_to_the_mass() {
     );
 }
 
-fn first_order() -> LinearSystem {
-    // Thesis Eqns 4.33-4.35: x' = p1 x + p2 u, x(0) = 0, y = p3 x.
-    LinearSystem {
-        name: "first_order".into(),
-        params: ["p1", "p2", "p3"]
-            .iter()
-            .map(|p| (p.to_string(), f64::NEG_INFINITY, f64::INFINITY))
-            .collect(),
-        states: vec!["x".into()],
-        inputs: vec!["u".into()],
-        outputs: vec!["y".into()],
-        a: vec![vec!["p1".into()]],
-        b: vec![vec!["p2".into()]],
-        c: vec![vec!["p3".into()]],
-        ..LinearSystem::default()
-    }
-}
-
-#[test]
-fn thesis_first_order_example() {
-    let r = analyse_linear(&first_order(), ident::DEFAULT_SEED).expect("analysis");
-    assert_eq!(
-        coefficient_strings(&r),
-        vec!["beta_1 = p2*p3", "alpha_1 = -p1"]
-    );
-    assert_eq!(
-        verdicts(&r),
-        vec![
-            ("p1".to_string(), "global"),
-            ("p2".to_string(), "unidentifiable"),
-            ("p3".to_string(), "unidentifiable")
-        ]
-    );
-    let c = &r.verdicts.combinations;
-    assert_eq!(c.len(), 1);
-    assert_eq!(c[0].expr, "p2*p3");
-    assert_eq!(c[0].global, Some(true));
-    // Knowing p2 makes p3 global (as in sympy: see below).
-    let k = r
-        .verdicts
-        .if_known
-        .iter()
-        .find(|k| k.parameters == ["p2"])
-        .expect("p2 listed");
-    assert_eq!(k.then, Verdict::Global);
-    // The report says so in words.
-    let text = r.text();
-    assert!(text.contains("p2*p3 (global)"), "{text}");
-    assert!(text.contains("p2 -> the rest global"), "{text}");
-}
-
-/// The hill and first-order verdicts above equal the sympy derivation's.
+/// The Hill-model verdicts above equal the sympy derivation's.
 #[test]
 #[ignore = "needs Python with sympy (MSK_PYTHON or .venv)"]
-fn hill_and_first_order_verdicts_equal_the_sympy_derivation() {
+fn hill_verdicts_equal_the_sympy_derivation() {
     let cases: [(&str, &[&str], &[&str], &str); 6] = [
         ("hill_modified.msk", &[], &[], "hill_modified_x"),
         (
@@ -296,38 +245,6 @@ fn hill_and_first_order_verdicts_equal_the_sympy_derivation() {
     for (file, outputs, estimate, case) in cases {
         assert_same_as_sympy(&analyse(file, &["step"], outputs, estimate), case);
     }
-    let r = analyse_linear(&first_order(), ident::DEFAULT_SEED).expect("analysis");
-    assert_same_as_sympy(&r, "first_order");
-    assert_eq!(sympy()["first_order"]["p2_known"]["p3"], "global");
-}
-
-#[test]
-fn square_is_local_and_its_sign_bound_makes_it_unique() {
-    // Thesis Eqn 4.39: y = p4^2 u, p4 >= 0.
-    let sys = LinearSystem {
-        name: "square".into(),
-        params: vec![("p4".into(), 0.0, f64::INFINITY)],
-        inputs: vec!["u".into()],
-        outputs: vec!["y".into()],
-        d: vec![vec!["p4^2".into()]],
-        ..LinearSystem::default()
-    };
-    let r = analyse_linear(&sys, 5).expect("analysis");
-    let p = &r.verdicts.params[0];
-    assert_eq!(p.verdict, Verdict::Local);
-    assert_eq!(p.solutions, Some(2));
-    assert!(p.unique_within_bounds);
-    assert!(
-        r.text()
-            .contains("local (2 solutions), unique within its bounds")
-    );
-    let free = LinearSystem {
-        params: vec![("p4".into(), f64::NEG_INFINITY, f64::INFINITY)],
-        ..sys
-    };
-    let r = analyse_linear(&free, 5).expect("analysis");
-    assert!(!r.verdicts.params[0].unique_within_bounds);
-    assert_eq!(r.verdicts.params[0].within_bounds, Some(2));
 }
 
 /// The weight of `b` relative to `a` in a linear combination.

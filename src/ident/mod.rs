@@ -16,6 +16,8 @@
 mod exact;
 pub mod field;
 pub mod groebner;
+#[cfg(test)]
+mod linear;
 pub mod linearise;
 pub mod poly;
 pub mod practical;
@@ -29,8 +31,8 @@ use crate::compile::session::Session;
 use crate::diag::{Error, Result};
 use crate::ir::{Role, StateKind};
 use crate::units::Dim;
-use linearise::{LinOptions, Linear, OpKind, Operating, Symbols};
-use poly::{Names, RatFunc, parse_ratfunc};
+use linearise::{LinOptions, Linear, Operating, Symbols};
+use poly::{Names, RatFunc};
 use std::path::Path;
 use std::sync::Arc;
 use tf::Tf;
@@ -531,114 +533,4 @@ fn finish(
         notes,
         practical: None,
     })
-}
-
-/// A linear state-space model written by hand: entries are rational
-/// expressions in the parameters (`-k_p/m`, `p2*p3`), analysed by the same
-/// engine as a compiled model.
-#[derive(Clone, Debug, Default)]
-pub struct LinearSystem {
-    pub name: String,
-    /// (name, lower bound, upper bound).
-    pub params: Vec<(String, f64, f64)>,
-    pub states: Vec<String>,
-    pub inputs: Vec<String>,
-    pub outputs: Vec<String>,
-    pub a: Vec<Vec<String>>,
-    pub b: Vec<Vec<String>>,
-    pub c: Vec<Vec<String>>,
-    /// Empty: zero.
-    pub d: Vec<Vec<String>>,
-    /// A start deviation (an initial-condition response), if any.
-    pub x0: Option<Vec<String>>,
-}
-
-/// Analyses a hand-written linear system.
-pub fn analyse_linear(sys: &LinearSystem, seed: u64) -> Result<Report> {
-    let syms = Symbols {
-        names: sys.params.iter().map(|p| p.0.clone()).collect(),
-        lower: sys.params.iter().map(|p| p.1).collect(),
-        upper: sys.params.iter().map(|p| p.2).collect(),
-        nominal: sys.params.iter().map(|_| 1.0).collect(),
-    };
-    let names = syms.all_names();
-    let nv = syms.nv();
-    let parse = |t: &str| -> Result<RatFunc> {
-        parse_ratfunc(t, &names).map_err(|e| Error::msg(format!("ident: {}: {e}", sys.name)))
-    };
-    let grid =
-        |m: &[Vec<String>], rows: usize, cols: usize, what: &str| -> Result<Vec<Vec<RatFunc>>> {
-            if m.is_empty() {
-                return Ok(vec![vec![RatFunc::zero(nv); cols]; rows]);
-            }
-            if m.len() != rows || m.iter().any(|r| r.len() != cols) {
-                return Err(Error::msg(format!(
-                    "ident: {}: {what} must be {rows} x {cols}",
-                    sys.name
-                )));
-            }
-            m.iter()
-                .map(|r| r.iter().map(|t| parse(t)).collect())
-                .collect()
-        };
-    let (n, ni, no) = (sys.states.len(), sys.inputs.len(), sys.outputs.len());
-    let lin = Linear {
-        state_names: sys.states.clone(),
-        input_names: sys.inputs.clone(),
-        output_names: sys.outputs.clone(),
-        a: grid(&sys.a, n, n, "A")?,
-        b: grid(&sys.b, n, ni, "B")?,
-        c: grid(&sys.c, no, n, "C")?,
-        d: grid(&sys.d, no, ni, "D")?,
-        x0: match &sys.x0 {
-            Some(v) => Some(v.iter().map(|t| parse(t)).collect::<Result<_>>()?),
-            None => None,
-        },
-        e: None,
-        delays: vec![None; no],
-        side: None,
-    };
-    let tfs = tf::transfer_functions(&lin, nv, syms.s());
-    let op = Operating {
-        kind: OpKind::Given,
-        states: vec![RatFunc::zero(nv); n],
-        states_f64: vec![0.0; n],
-        start_f64: vec![0.0; n],
-        switches: Vec::new(),
-        static_eqs: Vec::new(),
-        static_readings: Vec::new(),
-        notes: Vec::new(),
-        approximated: Default::default(),
-        rest_given: false,
-    };
-    let params = sys
-        .params
-        .iter()
-        .map(|(name, lo, hi)| ParamInfo {
-            name: name.clone(),
-            unit: String::new(),
-            scale: 1.0,
-            lower: *lo,
-            upper: *hi,
-            nominal: f64::NAN,
-            made_unknown: false,
-        })
-        .collect();
-    let exp = Experiment {
-        name: sys.name.clone(),
-        op,
-        lin,
-        tfs,
-        state_units: vec![(1.0, String::new()); n],
-        notes: Vec::new(),
-    };
-    finish(
-        sys.name.clone(),
-        "a linear system given directly".into(),
-        None,
-        params,
-        syms,
-        vec![exp],
-        seed,
-    )
 }

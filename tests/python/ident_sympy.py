@@ -138,17 +138,6 @@ def hill_classical(outputs, m_unknown):
     return verdicts(tf_coefficients(A, B, sp.Matrix(rows), sp.Matrix(D)), params)
 
 
-def first_order():
-    """Thesis Eqns 4.33-4.35: x' = p1 x + p2 u, y = p3 x."""
-    p1, p2, p3 = sp.symbols("p1 p2 p3")
-    A, B, C = sp.Matrix([[p1]]), sp.Matrix([[p2]]), sp.Matrix([[p3]])
-    coeffs = tf_coefficients(A, B, C)
-    full = verdicts(coeffs, [p1, p2, p3])
-    # Knowing p2: substitute a value and solve for the rest.
-    known = verdicts([c.subs(p2, 3) for c in coeffs], [p1, p3])
-    return {"verdicts": full, "p2_known": known}
-
-
 # docs/physics.md section 3, subject P2 (thesis Tables 5.2, 5.3).
 P2 = dict(
     m_arm="1.28", d_arm="0.163", l_arm="0.370", r_arm="0.039", d_load="0.360",
@@ -407,7 +396,6 @@ def main():
     run("hill_classical_x", lambda: hill_classical(["x"], False))
     run("hill_classical_x_m_unknown", lambda: hill_classical(["x"], True))
     run("hill_classical_F_m_unknown", lambda: hill_classical(["F"], True))
-    run("first_order", first_order)
     run("elbow_exp3", lambda: elbow(["exp3"]))
     run("elbow_exp2_exp3", lambda: elbow(["exp2", "exp3"]))
     if "--chain" in sys.argv:
