@@ -255,7 +255,7 @@ impl<'c> Simulator<'c> {
 /// (s, 95 % interval, the fit). `per_sd`: residuals are already divided
 /// by their standard deviations.
 fn fit_scale(
-    resid: &dyn Fn(f64) -> Option<Vec<f64>>,
+    resid: &(dyn Fn(f64) -> Option<Vec<f64>> + Sync),
     start: f64,
     per_sd: bool,
     what: &str,

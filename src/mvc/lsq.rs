@@ -1,11 +1,12 @@
 //! Small nonlinear least squares for `msk mvc` (force-length curves) and
-//! `msk fes` (the one-parameter force scale): the `levenberg-marquardt`
-//! crate with a forward-difference Jacobian, and the covariance of the
-//! estimate from the Jacobian at the optimum.
+//! `msk fes` (the one-parameter force scale): the project's one
+//! Levenberg-Marquardt (`fit::lm`) with a forward-difference Jacobian, and
+//! the covariance of the estimate from the Jacobian at the optimum.
 
 use crate::diag::{Error, Result};
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
-use nalgebra::{DMatrix, DVector, Dyn, Owned};
+use crate::fit::lm::{self, LmOptions};
+use nalgebra::DMatrix;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The result of a fit, in the parameters the residual function takes.
 #[derive(Clone, Debug)]
@@ -33,108 +34,71 @@ impl Fit {
     }
 }
 
-struct Problem<'f> {
-    f: &'f dyn Fn(&[f64]) -> Option<Vec<f64>>,
-    x: DVector<f64>,
-    r: Option<DVector<f64>>,
-    evaluations: std::cell::Cell<usize>,
+/// The residuals at x, counted, and refused unless all are finite.
+fn residuals(
+    f: &(dyn Fn(&[f64]) -> Option<Vec<f64>> + Sync),
+    x: &[f64],
+    evaluations: &AtomicUsize,
+) -> Option<Vec<f64>> {
+    evaluations.fetch_add(1, Ordering::Relaxed);
+    f(x).filter(|r| r.iter().all(|v| v.is_finite()))
 }
 
-impl Problem<'_> {
-    fn eval(&self, x: &[f64]) -> Option<DVector<f64>> {
-        self.evaluations.set(self.evaluations.get() + 1);
-        let r = (self.f)(x)?;
-        if r.iter().all(|v| v.is_finite()) {
-            Some(DVector::from_vec(r))
-        } else {
-            None
-        }
-    }
-}
-
-impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.x.copy_from(x);
-        self.r = self.eval(x.as_slice());
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.x.clone()
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        self.r.clone()
-    }
-
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        jacobian(self, self.r.as_ref()?)
-    }
-}
-
-fn jacobian(p: &Problem, r0: &DVector<f64>) -> Option<DMatrix<f64>> {
-    let n = p.x.len();
-    let mut j = DMatrix::zeros(r0.len(), n);
-    let mut x = p.x.clone_owned();
-    for k in 0..n {
+/// Forward differences: the residuals are simulations without derivatives.
+fn jacobian(f: &dyn Fn(&[f64]) -> Option<Vec<f64>>, x: &[f64], r0: &[f64]) -> Option<DMatrix<f64>> {
+    let mut j = DMatrix::zeros(r0.len(), x.len());
+    let mut x = x.to_vec();
+    for k in 0..x.len() {
         let h = 1e-6 * (1.0 + x[k].abs());
         x[k] += h;
-        let r = p.eval(x.as_slice())?;
+        let r = f(&x)?;
         x[k] -= h;
         if r.len() != r0.len() {
             return None;
         }
-        j.set_column(k, &((r - r0) / h));
+        for (i, (a, b)) in r.iter().zip(r0).enumerate() {
+            j[(i, k)] = (a - b) / h;
+        }
     }
     Some(j)
 }
 
-/// Minimises the sum of squares of `f(x)` from `x0`. `f` returns None
-/// where it cannot be evaluated (the step is then refused).
+/// Minimises the sum of squares of `f(x)` from `x0` with the project's
+/// Levenberg-Marquardt (`fit::lm`, unbounded here). `f` returns None where
+/// it cannot be evaluated (the step is then refused).
 pub fn minimize(
-    f: &dyn Fn(&[f64]) -> Option<Vec<f64>>,
+    f: &(dyn Fn(&[f64]) -> Option<Vec<f64>> + Sync),
     x0: &[f64],
     scale_by_residual: bool,
 ) -> Result<Fit> {
-    let mut p = Problem {
-        f,
-        x: DVector::from_column_slice(x0),
-        r: None,
-        evaluations: std::cell::Cell::new(0),
-    };
-    p.r = p.eval(x0);
-    if p.r.is_none() {
+    let evaluations = AtomicUsize::new(0);
+    let eval = |x: &[f64]| residuals(f, x, &evaluations);
+    if eval(x0).is_none() {
         return Err(Error::msg(
             "least squares: the residuals cannot be evaluated at the start guess",
         ));
     }
-    let (p, report) = LevenbergMarquardt::new().with_patience(200).minimize(p);
-    if report.termination.was_usage_issue() {
-        return Err(Error::msg(format!(
-            "least squares: {:?}",
-            report.termination
-        )));
-    }
-    let r =
-        p.r.clone()
-            .ok_or_else(|| Error::msg("least squares: no finite residuals at the optimum"))?;
-    let sse = r.norm_squared();
+    let m = x0.len();
+    let lower = vec![f64::NEG_INFINITY; m];
+    let upper = vec![f64::INFINITY; m];
+    let scale: Vec<f64> = x0.iter().map(|v| v.abs().max(1.0)).collect();
+    let opts = LmOptions {
+        max_iter: 200,
+        ..LmOptions::default()
+    };
+    let jac = |x: &[f64], r: &[f64]| jacobian(&eval, x, r);
+    let lm = lm::minimize(x0, &lower, &upper, &scale, &eval, &jac, &opts)
+        .ok_or_else(|| Error::msg("least squares: no finite residuals at the optimum"))?;
+    let r = eval(&lm.x)
+        .ok_or_else(|| Error::msg("least squares: no finite residuals at the optimum"))?;
+    let sse: f64 = r.iter().map(|v| v * v).sum();
     let n = r.len();
-    let m = p.x.len();
-    let cov = jacobian(&p, &r).and_then(|j| {
-        let jtj = j.transpose() * &j;
-        let inv = jtj.try_inverse()?;
-        let s2 = if scale_by_residual {
-            if n > m {
-                sse / (n - m) as f64
-            } else {
-                f64::NAN
-            }
-        } else {
-            1.0
+    let cov = jacobian(&eval, &lm.x, &r).and_then(|j| {
+        let inv = (j.transpose() * &j).try_inverse()?;
+        let s2 = match (scale_by_residual, n > m) {
+            (false, _) => 1.0,
+            (true, true) => sse / (n - m) as f64,
+            (true, false) => f64::NAN,
         };
         Some(
             (0..m)
@@ -143,11 +107,11 @@ pub fn minimize(
         )
     });
     Ok(Fit {
-        x: p.x.as_slice().to_vec(),
+        x: lm.x,
         sse,
         n,
         cov,
-        evaluations: p.evaluations.get(),
+        evaluations: evaluations.load(Ordering::Relaxed),
     })
 }
 
