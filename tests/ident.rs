@@ -936,6 +936,10 @@ fn practical_intervals_on_data_beside_the_structural_verdicts() {
     assert_eq!(p["b_arm"]["verdict"], "unidentifiable");
     assert_eq!(p["b_m2"]["verdict"], "unidentifiable");
     assert_eq!(p["b_arm"]["practical"]["identifiable"], true, "{p}");
+    // b_m1: structurally global, yet these swings leave it loose (its
+    // interval is wider than its value and reaches zero).
+    assert_eq!(p["b_m1"]["verdict"], "global");
+    assert_eq!(p["b_m1"]["practical"]["identifiable"], false, "{p}");
     // The values the example data were simulated with (thesis Table 5.3)
     // lie in every interval that claims to pin its parameter down.
     let truth = [

@@ -84,7 +84,8 @@ pub enum Seeds {
 pub const SAME_OPTIMUM: f64 = 2e-3;
 
 /// A parameter is pinned down when its 95 % half-width is below this share
-/// of its range (the width of its bounds, else its scale).
+/// of its range (the width of its bounds, else its scale) and, for a
+/// magnitude bounded below by zero, below its value.
 pub const PINNED_SHARE: f64 = 0.1;
 
 /// Default number of starts a global search may use.
@@ -885,7 +886,11 @@ impl Problem {
             // Judged against the parameter's range (its bounds, else its
             // scale), not its distance from zero: an angle is as well
             // pinned down whatever its origin.
-            let loose = !(half < PINNED_SHARE * v.scale);
+            // A magnitude (bounded below by zero: a damping, a stiffness)
+            // must also be told from zero: an interval wider than its
+            // value leaves it loose however wide its bounds are.
+            let magnitude = v.lower == 0.0;
+            let loose = !(half < PINNED_SHARE * v.scale) || (magnitude && !(half < x[i].abs()));
             params.push(ParamResult {
                 name: v.name.clone(),
                 param: v.param.clone(),
@@ -1037,8 +1042,9 @@ pub struct ParamResult {
     pub stderr: f64,
     pub ci95: [f64; 2],
     pub at_bound: bool,
-    /// The data pin it down: not in a near-singular direction and its
-    /// 95 % half-width is below `PINNED_SHARE` of its range.
+    /// The data pin it down: not in a near-singular direction, its 95 %
+    /// half-width below `PINNED_SHARE` of its range and, for a magnitude
+    /// bounded below by zero, below its value.
     pub identifiable: bool,
     pub trial: Option<String>,
 }
