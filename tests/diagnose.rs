@@ -525,23 +525,28 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
             .iter()
             .all(|c| c["bic"].is_number() || c["bic"].is_null())
     );
-    // "bic" is absolute, "dbic" relative to the model before the stage:
-    // within a stage their difference is that model's BIC, the same for all.
-    let before: Vec<f64> = j["candidates"]
+    // "bic" is absolute, "dbic" relative to the model before the stage,
+    // both with the candidate's own effective sample size ("bic_before").
+    let stage0: Vec<&serde_json::Value> = j["candidates"]
         .as_array()
         .unwrap()
         .iter()
         .filter(|c| c["stage"] == 0 && c["bic"].is_number())
-        .map(|c| c["bic"].as_f64().unwrap() - c["dbic"].as_f64().unwrap())
         .collect();
-    assert!(before.len() >= 2, "{j}");
-    let b0 = before[0];
-    assert!(
-        before
-            .iter()
-            .all(|b| (b - b0).abs() < 1e-6 * b0.abs().max(1.0))
-    );
-    assert!(b0.abs() > 1.0, "{before:?}");
+    assert!(stage0.len() >= 2, "{j}");
+    for c in &stage0 {
+        let (b, d, b0) = (
+            c["bic"].as_f64().unwrap(),
+            c["dbic"].as_f64().unwrap(),
+            c["bic_before"].as_f64().unwrap(),
+        );
+        assert!((b - d - b0).abs() < 1e-6 * b0.abs().max(1.0), "{c}");
+        assert!(b0.abs() > 1.0, "{c}");
+        assert!(c["starts"].as_u64().unwrap() >= 1, "{c}");
+    }
+    // The global search is reported: starts run and how many agreed.
+    assert!(j["starts"].as_u64().unwrap() >= 2, "{j}");
+    assert!(j["starts_reproducing_best"].as_u64().unwrap() >= 2, "{j}");
     let check = std::process::Command::new(env!("CARGO_BIN_EXE_msk"))
         .args(["check", &aug.display().to_string()])
         .output()
@@ -557,4 +562,47 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
     for l in base.lines() {
         assert!(it.any(|x| x == l), "line `{l}` lost");
     }
+}
+
+#[test]
+fn demo_friction_example_reaches_the_global_optimum() {
+    // The demo's example: exp3 of subject P2 simulated with 0.08 N m of dry
+    // friction and 2 mrad noise; a 16-start fit of the augmented model
+    // reaches RMSE 1.926e-3 with mu 0.0801 [0.0790, 0.0812].
+    let text = model_text("elbow.msk");
+    let (table, units) = data::load(
+        &root().join("models/data/elbow_P2_exp3_dry_friction.csv"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let spec = TrialSpec {
+        label: "exp3".into(),
+        table,
+        units,
+        experiment: Some("exp3".into()),
+        sets: vec![],
+    };
+    let opts = DiagnoseOptions {
+        fit: FitOptions {
+            subject: Some("P2".into()),
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    let d = diagnose(&Source::new("models/elbow.msk", text), &[spec], &opts).unwrap();
+    assert_eq!(d.effects, ["coulomb_friction"], "{}", d.text());
+    let mu = d.fit.param("mu_elbow").unwrap();
+    assert!(
+        mu.ci95[0] <= 0.08 && 0.08 <= mu.ci95[1],
+        "mu {:?}\n{}",
+        mu.ci95,
+        d.text()
+    );
+    assert!(
+        (d.after.rmse - 1.926e-3).abs() <= 0.02 * 1.926e-3,
+        "{}",
+        d.text()
+    );
+    assert!(d.fit.reproduced >= 2, "{}", d.text());
+    assert!(!d.exhausted, "{}", d.text());
 }

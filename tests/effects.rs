@@ -359,3 +359,76 @@ fn quadratic_drag_torque_is_minus_c_omega_abs_omega() {
         );
     }
 }
+
+/// Rest position of the block: x where `force(x)` (up, besides the
+/// muscle spring) balances gravity, by bisection.
+fn rest_of(extra_up: impl Fn(f64) -> f64) -> f64 {
+    let (m, k, x0) = (2.0, 200.0, 0.3);
+    let net = |x: f64| m * G - k * (x - x0) - extra_up(x);
+    let (mut a, mut b) = (0.05, 1.0);
+    for _ in 0..200 {
+        let c = 0.5 * (a + b);
+        if net(c) > 0.0 { a = c } else { b = c }
+    }
+    0.5 * (a + b)
+}
+
+/// Started at `x_rest`, the block stays there (a static equilibrium).
+fn stays(text: &str, x_rest: f64) {
+    let text = text.replace("START", &format!("{x_rest} m"));
+    let c = from_text(&text, &[]);
+    let r = run(&c, dopri(1e-11), 1.0, &[0.0, 0.5, 1.0], &["x", "x_dot"]);
+    for row in &r {
+        assert!((row[0] - x_rest).abs() < 1e-9, "{row:?} vs {x_rest}");
+        assert!(row[1].abs() < 1e-8, "{row:?}");
+    }
+}
+
+#[test]
+fn constant_torque_spring_and_tone_move_the_rest_position() {
+    // `torque F` pushes along the coordinate (down here, with gravity).
+    stays(&block("torque 4 N", "", "START"), rest_of(|_| -4.0));
+    // `spring K rest A`: another linear spring about A.
+    stays(
+        &block("spring 100 N/m rest 0.35 m", "", "START"),
+        rest_of(|x| 100.0 * (x - 0.35)),
+    );
+    // `tone F`: the muscle pulls F more.
+    stays(&block("", "tone 5 N", "START"), rest_of(|_| 5.0));
+}
+
+#[test]
+fn exponential_passive_torque_balances_and_conserves_energy() {
+    // Past 0.35 m: K (exp(C d) - 1) / C against the motion.
+    let (kp, cp, at) = (300.0, 20.0, 0.35);
+    let passive = format!("passive above {at} m stiffness {kp} N/m curvature {cp} m^-1");
+    let up = |x: f64| {
+        if x > at {
+            kp * ((cp * (x - at)).exp() - 1.0) / cp
+        } else {
+            0.0
+        }
+    };
+    let x_rest = rest_of(up);
+    assert!(x_rest > at, "the rest lies past the passive position");
+    stays(&block(&passive, "", "START"), x_rest);
+    // Released above the position it swings into the passive region and
+    // back without losing energy (the torque has a potential).
+    let c = from_text(&block(&passive, "", "0.3 m"), &[]);
+    let times: Vec<f64> = (0..=40).map(|k| k as f64 * 0.05).collect();
+    let r = run(
+        &c,
+        dopri(1e-11),
+        2.0,
+        &times,
+        &["x", "energy.total", "hang.passive_torque"],
+    );
+    let e0 = r[0][1];
+    assert!(r.iter().any(|row| row[0] > at && row[2] < 0.0), "{r:?}");
+    for row in &r {
+        assert!(
+            (row[1] - e0).abs() < 1e-6 * e0.abs().max(1.0),
+            "{row:?} vs {e0}"
+        );
+    }
+}

@@ -15,6 +15,8 @@ use std::path::PathBuf;
 const TRIALS: [&str; 6] = [
     "exp2", "exp2_1kg", "exp2_2kg", "exp3", "exp3_1kg", "exp3_2kg",
 ];
+/// The dry friction the diagnose example was simulated with (N m).
+const FRICTION_TRUTH: f64 = 0.08;
 /// Thesis Table 5.3, subject P2: the values the example data were made with.
 const TRUTH: [(&str, f64); 7] = [
     ("b_arm", 0.285),
@@ -216,14 +218,39 @@ pub fn diagnose_step(cx: &mut Ctx) -> Result<Outcome> {
     };
     s.text("Lines the augmented model adds (written to `elbow_augmented.msk`, which `msk check` accepts):");
     s.code(added.join("\n"));
+    s.text(format!(
+        "Every refit is a global search: the adopted model's best objective was reached by {} of its {} starts \
+         (earlier estimates, the thesis seeds, a space-filling design through the bounds).",
+        d.fit.reproduced,
+        d.fit.starts.len()
+    ));
     if let Some(mu) = d.fit.params.iter().find(|p| p.name.starts_with("mu_")) {
+        let inside = mu.ci95[0] <= FRICTION_TRUTH && FRICTION_TRUTH <= mu.ci95[1];
         s.text(format!(
-            "Fitted dry friction {} N m, 95 % [{}, {}] (truth 0.08 N m).",
+            "Fitted dry friction {} N m, 95 % [{}, {}]: the truth {} N m lies {} the interval.",
             fmt_sig(mu.value),
             fmt_sig(mu.ci95[0]),
-            fmt_sig(mu.ci95[1])
+            fmt_sig(mu.ci95[1]),
+            FRICTION_TRUTH,
+            if inside { "inside" } else { "OUTSIDE" }
         ));
     }
+    // An independent check of the optimum: `msk fit` of the augmented
+    // model from 16 spread starts.
+    let check = FitOptions {
+        seeds: Seeds::Spread(16),
+        ..opts.fit.clone()
+    };
+    let src = crate::diag::Source::new("elbow_augmented.msk", d.augmented.clone());
+    let spec = load(cx, "elbow_P2_exp3_dry_friction.csv", "exp3")?;
+    let reference = Problem::new(&src, &[spec], &check)?.fit(&check)?;
+    let gap = (d.after.rmse - reference.rmse) / reference.rmse;
+    s.text(format!(
+        "`msk fit elbow_augmented.msk --seeds 16` reaches RMSE {:.4e} rad; the diagnosis's after-RMSE is {:+.2} % from it{}.",
+        reference.rmse,
+        100.0 * gap,
+        if gap.abs() <= 0.02 { " (within 2 %: the global optimum)" } else { " (MORE than 2 %: a local optimum)" }
+    ));
     let summary = format!(
         "{}: RMSE {:.2e} -> {:.2e} rad",
         d.effect.as_deref().unwrap_or("no effect"),

@@ -15,6 +15,7 @@ mod mechanics;
 mod muscles;
 pub mod names;
 mod params;
+mod passive;
 mod sanity;
 
 use crate::diag::{Diagnostic, Error, Result, Source};
@@ -228,6 +229,7 @@ impl<'a> Ctx<'a> {
         }
         self.build_bodies();
         self.build_joint_torques();
+        self.build_passive_torques();
         self.build_muscles();
         self.build_torque_inputs();
         if self.has_errors() {

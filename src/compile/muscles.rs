@@ -470,6 +470,16 @@ impl Ctx<'_> {
             }
             None => zero,
         };
+        // Resting tone: a constant contractile force.
+        let f_ce = match &m.tone {
+            Some(te) => {
+                let Some((tone, _)) = self.lower_value(te, Dim::FORCE, "a muscle tone") else {
+                    return;
+                };
+                self.dag.add(f_ce, tone)
+            }
+            None => f_ce,
+        };
         let ldot = self.rate(l);
         if let Some(c) = &m.contractile
             && !matches!(

@@ -4,32 +4,24 @@
 //! only by the added lines or words.
 //!
 //! Offered here: coulomb_friction (`friction` in a hinge), viscous_damping
-//! (`damping` in a hinge that has none), quadratic_drag (`drag` in a
-//! moving segment), sensor_offset and time_delay (a `sensor` reading the
+//! (`damping` in a hinge that has none), baseline_torque (`torque`),
+//! joint_stiffness (`spring K rest A`), nonlinear_passive_stiffness
+//! (`passive above|below A stiffness K curvature C`, C fixed), joint_limit
+//! (`limit above|below A stiffness K`), quadratic_drag (`drag` in a
+//! moving segment), inertia_scale (a factor on a segment's inertia, value
+//! or shape), sensor_offset and time_delay (a `sensor` reading the
 //! measured quantity, or `offset`/`delay` added to one), gravity_tilt
-//! (`gravity ... angle`), inertia_scale (a factor on a segment's inertia
-//! value) and activation_dynamics (`activation` on a driven contractile
-//! input). The other names of design.md's library (joint_limit,
-//! tendon_compliance, nonlinear_passive_stiffness) are not offered: see
-//! `NOT_OFFERED`.
+//! (`gravity ... angle`), activation_dynamics (`activation` on a driven
+//! contractile input) and muscle_tone (`tone` in a muscle).
+//! tendon_compliance is not offered: see `NOT_OFFERED`.
 
 use crate::syntax::ast::{File, GravityDir, InertiaSpec, SegmentKind};
 
 /// Library names of design.md that this library does not add, and why.
-pub const NOT_OFFERED: &[(&str, &str)] = &[
-    (
-        "joint_limit",
-        "a new soft limit needs its angle as well as its stiffness; not offered automatically",
-    ),
-    (
-        "tendon_compliance",
-        "a compliant tendon in series with the muscle damper has a time constant b/k of microseconds: the explicit integrator cannot take it",
-    ),
-    (
-        "nonlinear_passive_stiffness",
-        "the language has no exponential muscle spring yet",
-    ),
-];
+pub const NOT_OFFERED: &[(&str, &str)] = &[(
+    "tendon_compliance",
+    "a compliant tendon in series with the muscle damper has a time constant b/k of microseconds: the explicit integrator cannot take it",
+)];
 
 /// A new estimated parameter of an effect (bounds and guess in SI).
 #[derive(Clone, Debug)]
@@ -41,6 +33,9 @@ pub struct NewParam {
     pub lower: f64,
     pub upper: f64,
     pub guess: f64,
+    /// The value at which the effect vanishes (zero friction, a scale of
+    /// one), if it has one: an interval containing it means no effect.
+    pub null: Option<f64>,
 }
 
 /// A candidate effect: the edited source and what was added.
@@ -70,6 +65,9 @@ pub struct Measured {
     pub name: String,
     pub dim: crate::units::Dim,
     pub offset_bound: f64,
+    /// The smallest and largest reading (SI).
+    pub lo: f64,
+    pub hi: f64,
 }
 
 impl Measured {
@@ -86,6 +84,8 @@ impl Measured {
             name: name.to_string(),
             dim,
             offset_bound: if b.is_finite() && b > 0.0 { b } else { 1.0 },
+            lo: if lo.is_finite() { lo } else { 0.0 },
+            hi: if hi.is_finite() { hi } else { 0.0 },
         }
     }
 }
@@ -159,6 +159,64 @@ fn before_brace(
     }
 }
 
+/// What every candidate of one model text shares.
+struct Edit<'a> {
+    text: &'a str,
+    out: Vec<Candidate>,
+}
+
+impl Edit<'_> {
+    /// A new parameter with a fresh name (SI bounds and guess).
+    #[allow(clippy::too_many_arguments)]
+    fn param(
+        &self,
+        name: &str,
+        unit: &str,
+        factor: f64,
+        lo: f64,
+        hi: f64,
+        g: f64,
+        null: Option<f64>,
+    ) -> NewParam {
+        NewParam {
+            name: ident_ok(name, self.text),
+            unit: unit.to_string(),
+            factor,
+            lower: lo,
+            upper: hi,
+            guess: g,
+            null,
+        }
+    }
+
+    /// Adds a candidate: `edits` of the text plus an `estimate` line for
+    /// each parameter before the line at `decl_at`.
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        effect: &'static str,
+        target: &str,
+        what: &str,
+        decl_at: usize,
+        params: Vec<NewParam>,
+        mut edits: Vec<(usize, usize, String)>,
+        description: String,
+    ) {
+        let est: String = params
+            .iter()
+            .map(|p| estimate_line(effect, what, p))
+            .collect();
+        edits.push((decl_at, 0, est));
+        self.out.push(Candidate {
+            effect,
+            target: target.to_string(),
+            text: apply(self.text, edits),
+            description,
+            params,
+        });
+    }
+}
+
 /// Every effect that can be added to `text` (parsed as `file`), for data
 /// that measure `measured` (quantity names) and drive `driven` (inputs).
 pub fn candidates(
@@ -168,7 +226,28 @@ pub fn candidates(
     driven: &[String],
     scales: Scales,
 ) -> Vec<Candidate> {
-    let mut out = Vec::new();
+    let mut e = Edit {
+        text,
+        out: Vec::new(),
+    };
+    joint_effects(&mut e, file, scales);
+    for j in &file.joints {
+        if j.kind == crate::syntax::ast::JointKind::Hinge {
+            stiffness_effects(&mut e, j, measured, scales);
+        }
+    }
+    segment_effects(&mut e, file, scales);
+    for m in measured {
+        sensor_effects(&mut e, file, m);
+    }
+    gravity_effects(&mut e, file);
+    muscle_effects(&mut e, file, driven);
+    tone_effects(&mut e, file, scales);
+    e.out
+}
+
+/// Friction and damping in each hinge that lacks them.
+fn joint_effects(e: &mut Edit, file: &File, scales: Scales) {
     let tau = scales.torque.max(1e-9);
     let w = scales.speed.max(1e-3);
     for j in &file.joints {
@@ -176,276 +255,417 @@ pub fn candidates(
             continue;
         }
         let jn = &j.name.name;
-        let decl_at = line_start(text, j.span.start);
-        let mut add = |effect: &'static str,
-                       pname: &str,
-                       unit: &str,
-                       lo: f64,
-                       hi: f64,
-                       g: f64,
-                       item: &str,
-                       what: &str| {
-            let p = NewParam {
-                name: ident_ok(pname, text),
-                unit: unit.to_string(),
-                factor: 1.0,
-                lower: lo,
-                upper: hi,
-                guess: g,
-            };
-            let item = item.replace("{}", &p.name);
-            let Some(ins) = before_brace(text, j.span.start, j.span.end, &item) else {
+        let decl_at = line_start(e.text, j.span.start);
+        let what = format!("joint {jn}");
+        let item = |e: &mut Edit, effect: &'static str, p: NewParam, word: &str, desc: &str| {
+            let it = format!("{word} {}", p.name);
+            let Some(ins) = before_brace(e.text, j.span.start, j.span.end, &it) else {
                 return;
             };
-            let est = (
-                decl_at,
-                0,
-                estimate_line(effect, &format!("joint {jn}"), &p),
-            );
-            out.push(Candidate {
-                effect,
-                target: jn.clone(),
-                text: apply(text, vec![est, ins]),
-                description: format!("{what} at joint `{jn}`: `{item}`"),
-                params: vec![p],
-            });
+            let d = format!("{desc} at joint `{jn}`: `{it}`");
+            e.push(effect, jn, &what, decl_at, vec![p], vec![ins], d);
         };
         if j.friction.is_none() {
-            add(
-                "coulomb_friction",
+            let p = e.param(
                 &format!("mu_{jn}"),
                 "N m",
+                1.0,
                 0.0,
                 0.5 * tau,
                 1e-3 * tau,
-                "friction {}",
+                Some(0.0),
+            );
+            item(
+                e,
+                "coulomb_friction",
+                p,
+                "friction",
                 "dry (Coulomb) friction",
             );
         }
         if j.damping.is_none() {
-            add(
-                "viscous_damping",
+            let p = e.param(
                 &format!("c_{jn}"),
                 "N m s/rad",
+                1.0,
                 0.0,
                 2.0 * tau / w,
                 1e-3 * tau / w,
-                "damping {}",
-                "viscous damping",
+                Some(0.0),
             );
+            item(e, "viscous_damping", p, "damping", "viscous damping");
         }
     }
+}
+
+/// Drag on each moving segment, and a scale on its inertia.
+fn segment_effects(e: &mut Edit, file: &File, scales: Scales) {
+    let tau = scales.torque.max(1e-9);
+    let w = scales.speed.max(1e-3);
     for s in &file.segments {
         let SegmentKind::Moving(body) = &s.kind else {
             continue;
         };
         let sn = &s.name.name;
-        let decl_at = line_start(text, s.span.start);
+        let decl_at = line_start(e.text, s.span.start);
+        let what = format!("segment {sn}");
         if body.drag.is_none() {
-            let p = NewParam {
-                name: ident_ok(&format!("cd_{sn}"), text),
-                unit: "kg m^2".into(),
-                factor: 1.0,
-                lower: 0.0,
-                upper: 2.0 * tau / (w * w),
-                guess: 1e-3 * tau / (w * w),
-            };
-            let item = format!("drag {}", p.name);
-            if let Some(ins) = before_brace(text, s.span.start, s.span.end, &item) {
-                let est = (
-                    decl_at,
-                    0,
-                    estimate_line("quadratic_drag", &format!("segment {sn}"), &p),
+            let p = e.param(
+                &format!("cd_{sn}"),
+                "kg m^2",
+                1.0,
+                0.0,
+                2.0 * tau / (w * w),
+                1e-3 * tau / (w * w),
+                Some(0.0),
+            );
+            let it = format!("drag {}", p.name);
+            if let Some(ins) = before_brace(e.text, s.span.start, s.span.end, &it) {
+                let d = format!("quadratic drag on segment `{sn}`: `{it}`");
+                e.push("quadratic_drag", sn, &what, decl_at, vec![p], vec![ins], d);
+            }
+        }
+        // Inertia scale: a factor on an inertia given as a value; for a
+        // shape, each of its lengths times the factor's square root (every
+        // shape's inertia is quadratic in its lengths).
+        let Some(inr) = body.inertia.iter().find(|i| !i.check_only) else {
+            continue;
+        };
+        let p = e.param(
+            &format!("inertia_scale_{sn}"),
+            "percent",
+            0.01,
+            0.5,
+            2.0,
+            1.0,
+            Some(1.0),
+        );
+        let (edits, d) = match &inr.spec {
+            InertiaSpec::Value(v) => {
+                let old = &e.text[v.span.start..v.span.end];
+                let new = format!("({old}) * {}", p.name);
+                let d = format!("a scale on the inertia of `{sn}`: `inertia {new}`");
+                (vec![(v.span.start, v.span.end - v.span.start, new)], d)
+            }
+            InertiaSpec::Shape { args, .. } => {
+                let edits = args
+                    .iter()
+                    .map(|(_, v)| {
+                        let old = &e.text[v.span.start..v.span.end];
+                        (
+                            v.span.start,
+                            v.span.end - v.span.start,
+                            format!("({old}) * sqrt({})", p.name),
+                        )
+                    })
+                    .collect();
+                let d = format!(
+                    "a scale {} on the shape inertia of `{sn}` (each length times its square root)",
+                    p.name
                 );
-                out.push(Candidate {
-                    effect: "quadratic_drag",
-                    target: sn.clone(),
-                    text: apply(text, vec![est, ins]),
-                    description: format!("quadratic drag on segment `{sn}`: `{item}`"),
-                    params: vec![p],
+                (edits, d)
+            }
+        };
+        e.push("inertia_scale", sn, &what, decl_at, vec![p], edits, d);
+    }
+}
+
+/// An offset and a delay of the reading of measured quantity `m`.
+fn sensor_effects(e: &mut Edit, file: &File, m: &Measured) {
+    let q = &m.name;
+    let existing = file
+        .sensors
+        .iter()
+        .find(|s| s.value.as_name().as_deref() == Some(q.as_str()));
+    let q_ident = q.replace('.', "_");
+    // The offset is in the reading's own unit (an angle, a length...).
+    let b = m.offset_bound;
+    let unit = crate::units::si_name(m.dim);
+    let off = e.param(
+        &format!("{q_ident}_offset"),
+        &unit,
+        1.0,
+        -b,
+        b,
+        0.0,
+        Some(0.0),
+    );
+    let del = e.param(
+        &format!("{q_ident}_delay"),
+        "s",
+        1.0,
+        0.0,
+        0.1,
+        0.002,
+        Some(0.0),
+    );
+    let what = format!("measured `{q}`");
+    match existing {
+        None => {
+            let sname = ident_ok(&format!("{q_ident}_m"), e.text);
+            let end = e.text.len();
+            let nl = if e.text.ends_with('\n') { "" } else { "\n" };
+            for (effect, p, word) in [
+                ("sensor_offset", &off, "offset"),
+                ("time_delay", &del, "delay"),
+            ] {
+                let line = format!("sensor {sname} = {q} {word} {}", p.name);
+                let est = estimate_line(effect, &what, p);
+                let ins = (end, 0, format!("{nl}{est}{line}\n"));
+                let d = format!("a sensor for `{q}`: `{line}`");
+                // The estimate goes with the sensor line, at the end.
+                e.out.push(Candidate {
+                    effect,
+                    target: q.clone(),
+                    text: apply(e.text, vec![ins]),
+                    description: d,
+                    params: vec![p.clone()],
                 });
             }
         }
-        // Inertia scale: a factor on an inertia given as a value.
-        if let Some(inr) = body.inertia.iter().find(|i| !i.check_only)
-            && let InertiaSpec::Value(e) = &inr.spec
-        {
-            let p = NewParam {
-                name: ident_ok(&format!("inertia_scale_{sn}"), text),
-                unit: "percent".into(),
-                factor: 0.01,
-                lower: 0.5,
-                upper: 2.0,
-                guess: 1.0,
-            };
-            let old = &text[e.span.start..e.span.end];
-            let new = format!("({old}) * {}", p.name);
-            let est = (
-                decl_at,
-                0,
-                estimate_line("inertia_scale", &format!("segment {sn}"), &p),
-            );
-            out.push(Candidate {
-                effect: "inertia_scale",
-                target: sn.clone(),
-                text: apply(
-                    text,
-                    vec![est, (e.span.start, e.span.end - e.span.start, new.clone())],
-                ),
-                description: format!("a scale on the inertia of `{sn}`: `inertia {new}`"),
-                params: vec![p],
-            });
-        }
-    }
-    // Sensors on each measured quantity.
-    for m in measured {
-        let q = &m.name;
-        let existing = file
-            .sensors
-            .iter()
-            .find(|s| s.value.as_name().as_deref() == Some(q.as_str()));
-        let q_ident = q.replace('.', "_");
-        let mk = |pn: String, unit: String, lo: f64, hi: f64, g: f64| NewParam {
-            name: ident_ok(&pn, text),
-            unit,
-            factor: 1.0,
-            lower: lo,
-            upper: hi,
-            guess: g,
-        };
-        // The offset is in the reading's own unit (an angle, a length...).
-        let b = m.offset_bound;
-        let unit = crate::units::si_name(m.dim);
-        let off = mk(format!("{q_ident}_offset"), unit, -b, b, 0.0);
-        let del = mk(format!("{q_ident}_delay"), "s".into(), 0.0, 0.1, 0.002);
-        match existing {
-            None => {
-                let sname = ident_ok(&format!("{q_ident}_m"), text);
-                for (effect, p, word) in [
-                    ("sensor_offset", &off, "offset"),
-                    ("time_delay", &del, "delay"),
-                ] {
-                    let mut t = text.to_string();
-                    if !t.ends_with('\n') {
-                        t.push('\n');
-                    }
-                    t.push_str(&estimate_line(effect, &format!("measured `{q}`"), p));
-                    let line = format!("sensor {sname} = {q} {word} {}", p.name);
-                    t.push_str(&line);
-                    t.push('\n');
-                    out.push(Candidate {
-                        effect,
-                        target: q.clone(),
-                        text: t,
-                        description: format!("a sensor for `{q}`: `{line}`"),
-                        params: vec![p.clone()],
-                    });
-                }
+        Some(s) => {
+            let decl_at = line_start(e.text, s.span.start);
+            let sn = &s.name.name;
+            if s.offset.is_none() {
+                let ins = (s.value.span.end, 0, format!(" offset {}", off.name));
+                e.push(
+                    "sensor_offset",
+                    q,
+                    &what,
+                    decl_at,
+                    vec![off.clone()],
+                    vec![ins],
+                    format!("an offset of sensor `{sn}`"),
+                );
             }
-            Some(s) => {
-                let decl_at = line_start(text, s.span.start);
-                if s.offset.is_none() {
-                    let p = &off;
-                    let ins = (s.value.span.end, 0, format!(" offset {}", p.name));
-                    let est = (
-                        decl_at,
-                        0,
-                        estimate_line("sensor_offset", &format!("measured `{q}`"), p),
-                    );
-                    out.push(Candidate {
-                        effect: "sensor_offset",
-                        target: q.clone(),
-                        text: apply(text, vec![est, ins]),
-                        description: format!("an offset of sensor `{}`", s.name.name),
-                        params: vec![p.clone()],
-                    });
-                }
-                if s.delay.is_none() {
-                    let p = &del;
-                    let end = s
-                        .offset
-                        .as_ref()
-                        .map(|o| o.span.end)
-                        .unwrap_or(s.value.span.end);
-                    let ins = (end, 0, format!(" delay {}", p.name));
-                    let est = (
-                        decl_at,
-                        0,
-                        estimate_line("time_delay", &format!("measured `{q}`"), p),
-                    );
-                    out.push(Candidate {
-                        effect: "time_delay",
-                        target: q.clone(),
-                        text: apply(text, vec![est, ins]),
-                        description: format!("a delay of sensor `{}`", s.name.name),
-                        params: vec![p.clone()],
-                    });
-                }
+            if s.delay.is_none() {
+                let end = s
+                    .offset
+                    .as_ref()
+                    .map(|o| o.span.end)
+                    .unwrap_or(s.value.span.end);
+                let ins = (end, 0, format!(" delay {}", del.name));
+                e.push(
+                    "time_delay",
+                    q,
+                    &what,
+                    decl_at,
+                    vec![del],
+                    vec![ins],
+                    format!("a delay of sensor `{sn}`"),
+                );
             }
         }
     }
-    // Gravity direction.
-    if let Some(g) = file.gravity.first()
-        && g.direction == GravityDir::Down
-    {
-        let after = g.magnitude.span.end;
-        if let Some(k) = text[after..g.span.end.max(after)]
-            .find("down")
-            .map(|k| k + after)
-        {
-            let p = NewParam {
-                name: ident_ok("gravity_tilt", text),
-                unit: "rad".into(),
-                factor: 1.0,
-                lower: -0.5,
-                upper: 0.5,
-                guess: 0.0,
-            };
-            let est = (
-                line_start(text, g.span.start),
-                0,
-                estimate_line("gravity_tilt", "gravity", &p),
-            );
-            out.push(Candidate {
-                effect: "gravity_tilt",
-                target: "gravity".into(),
-                text: apply(text, vec![est, (k, 4, format!("angle {}", p.name))]),
-                description: format!("a tilt of gravity: `gravity ... angle {}`", p.name),
-                params: vec![p],
-            });
-        }
+}
+
+/// A tilt of gravity declared `down`.
+fn gravity_effects(e: &mut Edit, file: &File) {
+    let Some(g) = file.gravity.first() else {
+        return;
+    };
+    if g.direction != GravityDir::Down {
+        return;
     }
-    // Activation dynamics of driven contractile inputs.
+    let after = g.magnitude.span.end;
+    let Some(k) = e.text[after..g.span.end.max(after)]
+        .find("down")
+        .map(|k| k + after)
+    else {
+        return;
+    };
+    let p = e.param("gravity_tilt", "rad", 1.0, -0.5, 0.5, 0.0, Some(0.0));
+    let d = format!("a tilt of gravity: `gravity ... angle {}`", p.name);
+    let ins = (k, 4, format!("angle {}", p.name));
+    e.push(
+        "gravity_tilt",
+        "gravity",
+        "gravity",
+        line_start(e.text, g.span.start),
+        vec![p],
+        vec![ins],
+        d,
+    );
+}
+
+/// Activation dynamics of driven contractile inputs.
+fn muscle_effects(e: &mut Edit, file: &File, driven: &[String]) {
     for m in &file.muscles {
         let Some(c) = &m.contractile else { continue };
         if c.activation.is_some() || !driven.contains(&c.input.name) {
             continue;
         }
-        let p = NewParam {
-            name: ident_ok(&format!("T_act_{}", m.name.name), text),
-            unit: "s".into(),
-            factor: 1.0,
-            lower: 1e-3,
-            upper: 0.3,
-            guess: 0.02,
-        };
-        let est = (
-            line_start(text, m.span.start),
-            0,
-            estimate_line(
-                "activation_dynamics",
-                &format!("muscle {}", m.name.name),
-                &p,
-            ),
-        );
+        let mn = &m.name.name;
+        let p = e.param(&format!("T_act_{mn}"), "s", 1.0, 1e-3, 0.3, 0.02, Some(0.0));
         let ins = (c.input.span.end, 0, format!(" activation {}", p.name));
-        out.push(Candidate {
-            effect: "activation_dynamics",
-            target: m.name.name.clone(),
-            text: apply(text, vec![est, ins]),
-            description: format!("first-order activation of `{}`", c.input.name),
-            params: vec![p],
-        });
+        let d = format!("first-order activation of `{}`", c.input.name);
+        e.push(
+            "activation_dynamics",
+            mn,
+            &format!("muscle {mn}"),
+            line_start(e.text, m.span.start),
+            vec![p],
+            vec![ins],
+            d,
+        );
     }
-    out
+}
+
+/// Typical curvature of exponential passive joint moments (1/rad, the
+/// scale of Riener and Edrich's knee and elbow exponents): fixed, since a
+/// short excursion past the position cannot separate it from the stiffness.
+const PASSIVE_CURVATURE: f64 = 10.0;
+
+/// A constant torque, a linear spring, exponential passive torques and
+/// soft limits at hinge `j` (those past a position need its coordinate
+/// measured, for the position's bounds).
+fn stiffness_effects(
+    e: &mut Edit,
+    j: &crate::syntax::ast::Joint,
+    measured: &[Measured],
+    scales: Scales,
+) {
+    let tau = scales.torque.max(1e-9);
+    let jn = &j.name.name;
+    let decl_at = line_start(e.text, j.span.start);
+    let what = format!("joint {jn}");
+    let deg = std::f64::consts::PI / 180.0;
+    let add = |e: &mut Edit,
+               effect: &'static str,
+               target: String,
+               ps: Vec<NewParam>,
+               item: String,
+               desc: &str| {
+        let Some(ins) = before_brace(e.text, j.span.start, j.span.end, &item) else {
+            return;
+        };
+        let d = format!("{desc} at joint `{jn}`: `{item}`");
+        e.push(effect, &target, &what, decl_at, ps, vec![ins], d);
+    };
+    if j.torque.is_none() {
+        let p = e.param(
+            &format!("tau0_{jn}"),
+            "N m",
+            1.0,
+            -0.5 * tau,
+            0.5 * tau,
+            0.0,
+            Some(0.0),
+        );
+        let item = format!("torque {}", p.name);
+        let d = "a constant torque (muscle tone seen at the joint)";
+        add(e, "baseline_torque", jn.clone(), vec![p], item, d);
+    }
+    let coord = j.coordinate.as_ref().map(|c| c.name.name.clone());
+    let m = coord.and_then(|c| measured.iter().find(|m| m.name == c));
+    if j.spring.is_none() {
+        let pi = std::f64::consts::PI;
+        let (lo, hi) = m.map(|m| (m.lo, m.hi)).unwrap_or((-pi, pi));
+        let span = (hi - lo).max(10.0 * deg);
+        let k = e.param(
+            &format!("k_{jn}"),
+            "N m/rad",
+            1.0,
+            0.0,
+            10.0 * tau,
+            1e-2 * tau,
+            Some(0.0),
+        );
+        let r = e.param(
+            &format!("rest_{jn}"),
+            "deg",
+            deg,
+            lo - span,
+            hi + span,
+            0.5 * (lo + hi),
+            None,
+        );
+        let item = format!("spring {} rest {}", k.name, r.name);
+        let d = "a linear spring about an estimated rest angle";
+        add(e, "joint_stiffness", jn.clone(), vec![k, r], item, d);
+    }
+    let Some(m) = m else { return };
+    let span = (m.hi - m.lo).max(deg);
+    for (side, at) in [("above", m.hi - 0.25 * span), ("below", m.lo + 0.25 * span)] {
+        let (lo, hi) = (m.lo, m.hi);
+        if j.passive.is_empty() {
+            let th = e.param(&format!("th_p_{jn}"), "deg", deg, lo, hi, at, None);
+            let k = e.param(
+                &format!("k_p_{jn}"),
+                "N m/rad",
+                1.0,
+                0.0,
+                10.0 * tau,
+                0.1 * tau,
+                Some(0.0),
+            );
+            let item = format!(
+                "passive {side} {} stiffness {} curvature {PASSIVE_CURVATURE} rad^-1",
+                th.name, k.name
+            );
+            let d = "an exponential passive torque (curvature fixed)";
+            add(
+                e,
+                "nonlinear_passive_stiffness",
+                format!("{jn} {side}"),
+                vec![th, k],
+                item,
+                d,
+            );
+        }
+        let above = side == "above";
+        let taken = j
+            .limits
+            .iter()
+            .any(|l| (l.side == crate::syntax::ast::LimitSide::Above) == above);
+        if !taken {
+            let th = e.param(&format!("th_lim_{jn}"), "deg", deg, lo, hi, at, None);
+            let k = e.param(
+                &format!("k_lim_{jn}"),
+                "N m/rad",
+                1.0,
+                0.0,
+                100.0 * tau,
+                tau,
+                Some(0.0),
+            );
+            let item = format!("limit {side} {} stiffness {}", th.name, k.name);
+            add(
+                e,
+                "joint_limit",
+                format!("{jn} {side}"),
+                vec![th, k],
+                item,
+                "a soft limit",
+            );
+        }
+    }
+}
+
+/// A constant contractile force in each muscle that has none.
+fn tone_effects(e: &mut Edit, file: &File, scales: Scales) {
+    // A force scale: the torque scale over a 5 cm moment arm.
+    let f = scales.torque.max(1e-9) / 0.05;
+    for m in &file.muscles {
+        if m.tone.is_some() {
+            continue;
+        }
+        let mn = &m.name.name;
+        let p = e.param(&format!("tone_{mn}"), "N", 1.0, 0.0, f, 1e-2 * f, Some(0.0));
+        let item = format!("tone {}", p.name);
+        let Some(ins) = before_brace(e.text, m.span.start, m.span.end, &item) else {
+            continue;
+        };
+        let d = format!("a resting tone of muscle `{mn}`: `{item}`");
+        let at = line_start(e.text, m.span.start);
+        e.push(
+            "muscle_tone",
+            mn,
+            &format!("muscle {mn}"),
+            at,
+            vec![p],
+            vec![ins],
+            d,
+        );
+    }
 }

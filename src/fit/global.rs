@@ -76,9 +76,9 @@ impl Problem {
         let v = &self.vars[i];
         self.trials.iter().enumerate().all(|(k, t)| {
             let m = &t.ev.model;
-            m.states.iter().any(|s| {
-                m.dag.node(s.start) == crate::ir::expr::Node::Param(v.index[k] as u32)
-            })
+            m.states
+                .iter()
+                .any(|s| m.dag.node(s.start) == crate::ir::expr::Node::Param(v.index[k] as u32))
         })
     }
 
@@ -98,18 +98,15 @@ impl Problem {
                 s.len()
             )));
         }
-        let mut batch: Vec<Vec<f64>> = self.seeds(&Seeds::List(first.to_vec()));
-        for s in self.seeds(&Seeds::Thesis) {
-            if !batch.contains(&s) {
-                batch.push(s);
-            }
-        }
-        // Two design points per core in the first batch, then batches of
-        // one per core: starts run in parallel.
+        let mut batch = self.seeds(&Seeds::Global {
+            first: first.to_vec(),
+            max_starts,
+        });
+        // Design points in batches of one per core: starts run in parallel.
         let per_batch = rayon::current_num_threads().max(2);
         let mut next = 0;
-        batch.extend(self.design(next, 2 * per_batch));
-        next += 2 * per_batch;
+        batch.extend(self.design(next, per_batch));
+        next += per_batch;
         let mut starts: Vec<Start> = Vec::new();
         let mut tried = 0;
         loop {

@@ -12,6 +12,7 @@
 pub mod columns;
 pub mod global;
 pub mod lm;
+mod starts;
 pub mod stats;
 
 use crate::compile::{self, Options};
@@ -686,6 +687,16 @@ impl Problem {
                 out
             }
             Seeds::List(l) => l.iter().map(|x| clampv(x.clone())).collect(),
+            // The first batch of a global search.
+            Seeds::Global { first, .. } => {
+                let mut out: Vec<Vec<f64>> = first.iter().map(|x| clampv(x.clone())).collect();
+                for s in self.seeds(&Seeds::Thesis) {
+                    if !out.contains(&s) {
+                        out.push(s);
+                    }
+                }
+                out
+            }
         }
     }
 
@@ -748,6 +759,7 @@ impl Problem {
         }
         let mut res = self.statistics(&best.x)?;
         res.reproduced = global::reproduced(&starts);
+        res.warnings = self.start_warnings(&res.x, &res.residuals);
         res.starts = starts;
         res.cycles = cycles;
         res.converged = best.converged;

@@ -256,6 +256,24 @@ pub struct Joint {
     pub damping: Option<Expr>,
     pub friction: Option<Expr>,
     pub limits: Vec<Limit>,
+    /// A constant torque (force for a slider).
+    pub torque: Option<Expr>,
+    /// A linear spring: (stiffness, rest position).
+    pub spring: Option<(Expr, Expr)>,
+    /// Exponential passive torques past a position.
+    pub passive: Vec<Passive>,
+    pub span: Span,
+}
+
+/// `passive above AT stiffness K curvature C`: past AT, the torque
+/// -K (exp(C d) - 1) / C of the depth d (stiffness K at AT, growing
+/// exponentially, Riener and Edrich style).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Passive {
+    pub side: LimitSide,
+    pub at: Expr,
+    pub stiffness: Expr,
+    pub curvature: Expr,
     pub span: Span,
 }
 
@@ -351,6 +369,8 @@ pub struct Muscle {
     pub series: Option<(Expr, Expr)>,
     pub damper: Option<Expr>,
     pub contractile: Option<Contractile>,
+    /// A constant contractile force (resting tone).
+    pub tone: Option<Expr>,
     pub span: Span,
 }
 

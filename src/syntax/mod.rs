@@ -573,6 +573,9 @@ impl Builder {
             damping: None,
             friction: None,
             limits: Vec::new(),
+            torque: None,
+            spring: None,
+            passive: Vec::new(),
             span: sp,
         };
         for c in it {
@@ -615,6 +618,30 @@ impl Builder {
                 }
                 Rule::damping_item => j.damping = c.into_inner().next().map(|e| self.expr(e)),
                 Rule::friction_item => j.friction = c.into_inner().next().map(|e| self.expr(e)),
+                Rule::torque_item => j.torque = c.into_inner().next().map(|e| self.expr(e)),
+                Rule::joint_spring_item => {
+                    let mut si = c.into_inner();
+                    let k = self.expr(si.next().expect("grammar: spring k"));
+                    let rest = self.expr(si.next().expect("grammar: spring rest"));
+                    j.spring = Some((k, rest));
+                }
+                Rule::passive_item => {
+                    let mut pi = c.into_inner();
+                    let side = match pi.next().map(|s| s.as_str().to_string()).as_deref() {
+                        Some("below") => LimitSide::Below,
+                        _ => LimitSide::Above,
+                    };
+                    let at = self.expr(pi.next().expect("grammar: passive at"));
+                    let stiffness = self.expr(pi.next().expect("grammar: passive k"));
+                    let curvature = self.expr(pi.next().expect("grammar: passive c"));
+                    j.passive.push(Passive {
+                        side,
+                        at,
+                        stiffness,
+                        curvature,
+                        span: csp,
+                    });
+                }
                 Rule::limit_item => {
                     let mut li = c.into_inner();
                     let side = match li.next().map(|s| s.as_str().to_string()).as_deref() {
@@ -661,6 +688,7 @@ impl Builder {
             series: None,
             damper: None,
             contractile: None,
+            tone: None,
             span: sp,
         };
         for c in it {
@@ -700,6 +728,7 @@ impl Builder {
                 }
                 Rule::damper_item => m.damper = c.into_inner().next().map(|e| self.expr(e)),
                 Rule::contractile_item => m.contractile = Some(self.contractile(c)),
+                Rule::tone_item => m.tone = c.into_inner().next().map(|e| self.expr(e)),
                 _ => {}
             }
         }
