@@ -17,7 +17,7 @@
 
 use crate::syntax::ast::{File, GravityDir, InertiaSpec, SegmentKind};
 
-/// Library names of design.md that this library does not add, and why.
+/// Library names of docs/design.md that this library does not add, and why.
 pub const NOT_OFFERED: &[(&str, &str)] = &[(
     "tendon_compliance",
     "a compliant tendon in series with the muscle damper has a time constant b/k of microseconds: the explicit integrator cannot take it",

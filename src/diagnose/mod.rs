@@ -37,11 +37,11 @@ mod report;
 mod select;
 pub mod signals;
 
-use crate::diag::{Result, Source};
+use crate::compile::session::Session;
+use crate::diag::Result;
 use crate::fit::{FitOptions, FitResult, TrialSpec, stats};
 use refit::{Ctx, Model};
 pub use signals::{Features, noise_floor};
-use std::sync::Arc;
 
 #[derive(Clone, Debug)]
 pub struct DiagnoseOptions {
@@ -55,7 +55,7 @@ pub struct DiagnoseOptions {
     /// Starts a global refit may use.
     pub max_starts: usize,
     /// Shows the stage and the candidates refitted (its position counts them).
-    pub progress: Option<indicatif::ProgressBar>,
+    pub progress: Option<crate::progress::Progress>,
 }
 
 impl Default for DiagnoseOptions {
@@ -146,11 +146,12 @@ fn errors(r: &FitResult) -> Errors {
 
 /// What diagnose needs from the declared model's fit.
 fn context<'a>(
-    source: &Arc<Source>,
+    session: &Session,
     specs: &'a [TrialSpec],
     opts: &'a DiagnoseOptions,
 ) -> Result<(Ctx<'a>, crate::fit::Problem)> {
-    let pb0 = crate::fit::Problem::new(source, specs, &opts.fit)?;
+    let pb0 = crate::fit::Problem::new(session, specs, &opts.fit)?;
+    let source = session.source();
     let spans = pb0
         .trials
         .iter()
@@ -192,9 +193,9 @@ fn context<'a>(
     Ok((ctx, pb0))
 }
 
-/// Diagnoses the model in `source` against the trials.
+/// Diagnoses the session's model against the trials.
 pub fn diagnose(
-    source: &Arc<Source>,
+    session: &Session,
     specs: &[TrialSpec],
     opts: &DiagnoseOptions,
 ) -> Result<Diagnosis> {
@@ -205,7 +206,8 @@ pub fn diagnose(
         }
     };
     say("diagnose: fitting the declared model".into());
-    let (mut ctx, pb0) = context(source, specs, opts)?;
+    let (mut ctx, pb0) = context(session, specs, opts)?;
+    let source = session.source();
     let base = ctx.fit(&source.text, specs, &[], None, true)?;
     ctx.scales = signals::scales(&pb0, &base.x);
     let feats = signals::features(&pb0, &base);

@@ -4,7 +4,8 @@
 
 use super::DiagnoseOptions;
 use super::effects::{self, Candidate, Measured, Scales};
-use crate::diag::{Error, Result, Source};
+use crate::compile::session::Session;
+use crate::diag::{Error, Result};
 use crate::fit::{FitOptions, FitResult, Problem, Seeds, TrialSpec};
 
 /// What every refit of one diagnosis shares.
@@ -37,21 +38,21 @@ impl Ctx<'_> {
         if let Some(list) = &mut o.estimate {
             list.extend(extra.iter().cloned());
         }
-        o.progress = false;
+        o.progress = None;
         o
     }
 
     pub fn problem(&self, text: &str, specs: &[TrialSpec], extra: &[String]) -> Result<Problem> {
-        let src = Source::new(self.name.clone(), text.to_string());
-        Problem::new(&src, specs, &self.options(extra))
+        let session = Session::from_text(self.name.clone(), text.to_string())?;
+        Problem::new(&session, specs, &self.options(extra))
     }
 
     /// Every effect that can be added to `text`.
     pub fn candidates(&self, text: &str) -> Result<Vec<Candidate>> {
-        let file = crate::syntax::parse(&Source::new(self.name.clone(), text.to_string()))?;
+        let session = Session::from_text(self.name.clone(), text.to_string())?;
         Ok(effects::candidates(
             text,
-            &file,
+            session.file(),
             &self.measured,
             &self.driven,
             self.scales,
