@@ -42,7 +42,7 @@ segment fore {
 }
 joint elbow hinge upper -> fore {
   coordinate theta start 90 deg
-  range 20 deg .. 170 deg
+  range 30 deg .. 170 deg
 }
 muscle tri modified_hill {
   path upper at 250 mm -> wrap elbow radius 20 mm cw -> fore at 50 mm

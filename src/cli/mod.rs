@@ -249,6 +249,34 @@ pub struct Run {
     pub stats: sim::Stats,
 }
 
+/// Where a coordinate went relative to its declared range.
+#[derive(Clone, Debug)]
+struct Excursion {
+    first: Option<f64>,
+    min: f64,
+    max: f64,
+}
+
+impl Default for Excursion {
+    fn default() -> Excursion {
+        Excursion {
+            first: None,
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl Excursion {
+    fn see(&mut self, t: f64, q: f64, lo: f64, hi: f64) {
+        self.min = self.min.min(q);
+        self.max = self.max.max(q);
+        if self.first.is_none_or(|f| t < f) && (q < lo - 1e-9 || q > hi + 1e-9) {
+            self.first = Some(t);
+        }
+    }
+}
+
 /// Simulates a compiled model from its start state over [0, t_end].
 pub fn simulate(
     c: &Compiled,
@@ -259,22 +287,35 @@ pub fn simulate(
 ) -> Result<Run> {
     let ev = Evaluator::new(c.model.clone());
     let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, method)?;
-    st.advance_to(t_end)?;
     let times = sim::grid(0.0, t_end, dt);
-    let sol = st.solution();
-    let rows = sol.sample(&times, names)?;
-    let mut warnings = Vec::new();
     // Geometry was checked over the declared ranges only: scan the dense
-    // solution (not just the output grid) for an excursion.
-    let mut x = Vec::new();
-    let scan = sim::grid(0.0, t_end, dt.min(1e-3));
-    for (i, &(lo, hi)) in c
+    // solution (not just the output grid) for an excursion, piece by piece
+    // as the simulator drops them, at 1 ms or finer (at most a million
+    // points in all, so that a long run stays fast).
+    let ranged: Vec<(usize, (f64, f64))> = c
         .model
         .ranges
         .iter()
         .enumerate()
-        .filter_map(|(i, r)| r.as_ref().map(|r| (i, r)))
-    {
+        .filter_map(|(i, r)| r.map(|r| (i, r)))
+        .collect();
+    let scan_dt = dt.min(1e-3).max(t_end / 1e6);
+    let mut excursions: Vec<Excursion> = vec![Excursion::default(); ranged.len()];
+    let mut x = Vec::new();
+    let mut observe = |seg: &sim::dense::Segment| {
+        let k0 = (seg.t_start / scan_dt).ceil() as u64;
+        let k1 = (seg.t_end / scan_dt).floor() as u64;
+        for k in k0..=k1 {
+            let t = k as f64 * scan_dt;
+            seg.dense.at(t, &mut x);
+            for (e, &(i, (lo, hi))) in excursions.iter_mut().zip(&ranged) {
+                e.see(t, x[i], lo, hi);
+            }
+        }
+    };
+    let rows = st.run_sampled_observing(&times, names, &mut observe)?;
+    let mut warnings = Vec::new();
+    for (e, &(i, (lo, hi))) in excursions.iter().zip(&ranged) {
         let angle = c.model.states[i].unit.dim == Dim::ANGLE;
         let show = |v: f64| {
             if angle {
@@ -283,25 +324,14 @@ pub fn simulate(
                 format!("{v:.4} m")
             }
         };
-        let mut first: Option<f64> = None;
-        let (mut qmin, mut qmax) = (f64::INFINITY, f64::NEG_INFINITY);
-        for &t in &scan {
-            sol.state_at(t, &mut x);
-            let q = x[i];
-            qmin = qmin.min(q);
-            qmax = qmax.max(q);
-            if first.is_none() && (q < lo - 1e-9 || q > hi + 1e-9) {
-                first = Some(t);
-            }
-        }
-        if let Some(t) = first {
+        if let Some(t) = e.first {
             warnings.push(format!(
                 "`{}` left its declared range [{}, {}] at t = {t:.3} s (it spans {} to {}); the geometry was only checked inside the range",
                 c.model.states[i].name,
                 show(lo),
                 show(hi),
-                show(qmin),
-                show(qmax)
+                show(e.min),
+                show(e.max)
             ));
         }
     }

@@ -9,13 +9,16 @@
 // `!(x > 0.0)` is written on purpose: it refuses NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod continuity;
 pub mod contractile;
 pub mod lower;
+mod magnitude;
 mod mechanics;
 mod muscles;
 pub mod names;
 mod params;
 mod sanity;
+mod wrapping;
 
 use crate::diag::{Diagnostic, Error, Result, Source};
 use crate::ir::expr::{Dag, Leaves, NodeId};
@@ -134,6 +137,7 @@ pub(crate) struct Ctx<'a> {
     pub duration: Option<f64>,
     pub duration_expr: Option<Expr>,
     pub geometry: Vec<sanity::GeomCheck>,
+    pub paths: Vec<sanity::PathCheck>,
     pub elastic: Vec<NodeId>,
     pub name_kinds: HashMap<String, (&'static str, Span)>,
     /// Depth of nested `lower` calls: expression levels plus the `let`s and
@@ -180,6 +184,7 @@ impl<'a> Ctx<'a> {
             duration: None,
             duration_expr: None,
             geometry: Vec::new(),
+            paths: Vec::new(),
             elastic: Vec::new(),
             name_kinds: HashMap::new(),
             chain: 0,
@@ -221,6 +226,7 @@ impl<'a> Ctx<'a> {
             return Ok(());
         }
         self.check_other_subjects();
+        self.warn_absurd_magnitudes();
         self.build_gravity();
         self.build_tree();
         if self.has_errors() {

@@ -16,7 +16,7 @@ use crate::syntax::ast::{JointKind, Span};
 use crate::units::Dim;
 
 /// Compiled switch functions and checks, to evaluate many samples fast.
-struct SampleTapes {
+pub(super) struct SampleTapes {
     zc: Program,
     zc_regs: Registers,
     chk: Program,
@@ -27,7 +27,7 @@ struct SampleTapes {
 }
 
 impl SampleTapes {
-    fn new(cx: &Ctx, roots: &[NodeId]) -> SampleTapes {
+    pub(super) fn new(cx: &Ctx, roots: &[NodeId]) -> SampleTapes {
         let p: Vec<f64> = cx.params.iter().map(|p| p.value).collect();
         let zc_roots: Vec<NodeId> = cx.switches.iter().map(|s| s.zero_crossing).collect();
         let zc = Program::new(&cx.dag, &zc_roots);
@@ -55,10 +55,21 @@ pub struct GeomCheck {
     pub message: String,
     pub span: Span,
     pub help: String,
+    /// Checks that must hold at a sample for this one to be evaluated there.
+    pub requires: Vec<usize>,
+}
+
+/// A muscle's length and moment arms, which must be continuous over the range.
+#[derive(Clone, Debug)]
+pub struct PathCheck {
+    pub muscle: String,
+    pub span: Span,
+    pub length: NodeId,
+    pub arms: Vec<NodeId>,
 }
 
 impl Ctx<'_> {
-    fn coord_dim(&self, i: usize) -> Dim {
+    pub(super) fn coord_dim(&self, i: usize) -> Dim {
         if self.file.joints[self.coords[i].joint].kind == JointKind::Hinge {
             Dim::ANGLE
         } else {
@@ -205,7 +216,7 @@ impl Ctx<'_> {
 
     /// Leaves for a static evaluation at given coordinates (velocities and
     /// inputs zero), with every switch's mode taken from its sign there.
-    fn eval_at(&self, tapes: &mut SampleTapes, q: &[f64]) -> Vec<f64> {
+    pub(super) fn eval_at(&self, tapes: &mut SampleTapes, q: &[f64]) -> Vec<f64> {
         let SampleTapes {
             zc,
             zc_regs,
@@ -228,7 +239,7 @@ impl Ctx<'_> {
     }
 
     /// Sample points over the product of the coordinate ranges.
-    fn samples(&self) -> Vec<Vec<f64>> {
+    pub(super) fn samples(&self) -> Vec<Vec<f64>> {
         let n = self.mech.dof;
         if n == 0 {
             return vec![vec![]];
@@ -275,7 +286,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn show_coords(&self, q: &[f64]) -> String {
+    pub(super) fn show_coords(&self, q: &[f64]) -> String {
         q.iter()
             .enumerate()
             .map(|(i, v)| {
@@ -368,7 +379,8 @@ impl Ctx<'_> {
         for q in self.samples() {
             let v = self.eval_at(&mut tapes, &q);
             for (k, c) in checks.iter().enumerate() {
-                if !failed[k] && !(v[k] > 0.0) {
+                let meaningful = c.requires.iter().all(|&r| v[r] > 0.0);
+                if !failed[k] && meaningful && !(v[k] > 0.0) {
                     failed[k] = true;
                     let at = self.show_coords(&q);
                     self.push(
@@ -399,6 +411,10 @@ impl Ctx<'_> {
                     );
                 }
             }
+        }
+        // Jumps only mean something where the geometry is valid.
+        if !failed.contains(&true) {
+            self.continuity();
         }
     }
 

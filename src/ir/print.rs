@@ -168,6 +168,9 @@ impl<'a> Namer<'a> {
 pub fn fmt_num(v: f64) -> String {
     if v == std::f64::consts::PI {
         "pi".into()
+    } else if v != 0.0 && v.is_finite() && !(1e-6..1e16).contains(&v.abs()) {
+        // 1e308 as such, not as 309 digits.
+        format!("{v:e}")
     } else {
         format!("{v}")
     }

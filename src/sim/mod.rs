@@ -97,17 +97,116 @@ struct Record {
     t_last: Cell<f64>,
     stopped: Cell<bool>,
     bad: Cell<bool>,
+    /// Steps accepted in this solver run, and the bounds they are held to.
+    accepted: Cell<u64>,
+    tiny_run: Cell<u32>,
+    budget: Budget,
+    /// The run stopped to bound the size of its dense record, not for an event.
+    chunked: Cell<bool>,
+    abort: Cell<Option<Abort>>,
 }
 
 impl Record {
-    fn new(t: f64) -> Record {
+    fn new(t: f64, budget: Budget) -> Record {
         Record {
             evals: Cell::new(0),
             t_prev: Cell::new(t),
             t_last: Cell::new(t),
             stopped: Cell::new(false),
             bad: Cell::new(false),
+            accepted: Cell::new(0),
+            tiny_run: Cell::new(budget.tiny_run),
+            budget,
+            chunked: Cell::new(false),
+            abort: Cell::new(None),
         }
+    }
+
+    /// Counts an accepted step ending at t; true when the run must stop
+    /// (budget exceeded, or its dense record is full).
+    fn count_step(&self, t: f64) -> bool {
+        let h = t - self.t_prev.get();
+        let n = self.accepted.get() + 1;
+        self.accepted.set(n);
+        let b = &self.budget;
+        if h < b.h_min {
+            self.tiny_run.set(self.tiny_run.get() + 1);
+        }
+        let total = b.steps_before + n;
+        let tiny = u64::from(self.tiny_run.get());
+        let abort = if tiny > u64::from(TINY_STEPS) && 2 * tiny > total {
+            Some(Abort::TinySteps { t, h })
+        } else if total > b.max_steps {
+            Some(Abort::Steps { t })
+        } else if total >= PROJECT_AFTER && total.is_multiple_of(1000) && t > b.t_begin {
+            let projected = total as f64 * (b.t_target - b.t_begin) / (t - b.t_begin);
+            (projected > PROJECT_FACTOR * b.max_steps as f64)
+                .then_some(Abort::Projected { t, projected })
+        } else {
+            None
+        };
+        if abort.is_some() {
+            self.abort.set(abort);
+            return true;
+        }
+        if n >= CHUNK_STEPS {
+            self.chunked.set(true);
+            return true;
+        }
+        false
+    }
+}
+
+/// Steps in one dense record: a long run is cut into pieces of this many
+/// steps, so that a caller sampling as it goes can drop the old ones.
+const CHUNK_STEPS: u64 = 20_000;
+/// Steps below the minimum step that end a run (when they are most of it).
+const TINY_STEPS: u32 = 1000;
+/// After this many steps, a run whose rate projects to more than
+/// `PROJECT_FACTOR` times the budget ends at once instead of at the budget.
+const PROJECT_AFTER: u64 = 100_000;
+const PROJECT_FACTOR: f64 = 10.0;
+
+/// Limits of one call that integrates toward a target time.
+#[derive(Clone, Copy, Debug)]
+struct Budget {
+    t_begin: f64,
+    t_target: f64,
+    h_min: f64,
+    steps_before: u64,
+    max_steps: u64,
+    /// Tiny steps of the previous runs of this call (events restart the
+    /// solver, but not the count).
+    tiny_run: u32,
+}
+
+/// Why a run was ended by its budget.
+#[derive(Clone, Copy, Debug)]
+enum Abort {
+    TinySteps { t: f64, h: f64 },
+    Steps { t: f64 },
+    Projected { t: f64, projected: f64 },
+}
+
+/// What usually makes an explicit integrator crawl.
+const LIKELY_CAUSE: &str = "the model is very stiff, or a value is out of scale (a stiffness, damping, gravity or mass many orders of magnitude from physical values; `msk check` warns about these)";
+
+fn abort_error(a: Abort, b: &Budget) -> Error {
+    match a {
+        Abort::TinySteps { t, h } => Error::msg(format!(
+            "simulation: the step size fell to {h:.1e} s (below {:.1e} s) for most of the last {TINY_STEPS} or more steps, at t = {t:.6} s; {LIKELY_CAUSE}",
+            b.h_min
+        )),
+        Abort::Steps { t } => Error::msg(format!(
+            "simulation: more than {} steps before t = {t:.6} s (of {:.6} s); {LIKELY_CAUSE}",
+            b.max_steps, b.t_target
+        )),
+        Abort::Projected { t, projected } => Error::msg(format!(
+            "simulation: reaching t = {t:.6} s took {} steps, so the run to {:.6} s would need about {projected:.1e}, far over the budget of {}; {LIKELY_CAUSE}",
+            b.steps_before.max(PROJECT_AFTER),
+            b.t_target,
+            b.max_steps
+        )),
     }
 }
 
@@ -238,12 +337,16 @@ impl System<f64, DVector<f64>> for Sys<'_> {
 
     fn solout(&mut self, t: f64, y: &DVector<f64>, _dy: &DVector<f64>) -> bool {
         self.rec.t_prev.set(self.rec.t_last.get());
+        let full = self.rec.count_step(t);
         self.rec.t_last.set(t);
+        if self.rec.abort.get().is_some() {
+            return true;
+        }
         if self.check(t, y.as_slice()) {
             self.rec.stopped.set(true);
             return true;
         }
-        false
+        full
     }
 }
 
@@ -264,12 +367,29 @@ pub struct Stepper<'e> {
     pub events: Vec<EventRecord>,
     pub stats: Stats,
     pub max_events: usize,
+    /// Steps one call of `advance_to` (or `run_sampled`) may take.
+    pub max_steps: u64,
+    /// The current call's start time, steps before it and target.
+    run: (f64, u64, f64),
+    events_here: usize,
+    last_event_t: f64,
+    tiny_run: u32,
+}
+
+/// How one solver run ended.
+enum End {
+    /// At the requested end.
+    Reached,
+    /// With a switch inconsistent after the step (t_prev, t_stop].
+    Event(f64, f64),
+    /// At t, to keep its dense record small.
+    Chunk(f64),
 }
 
 fn integration_error(e: IntegrationError) -> Error {
     match e {
         IntegrationError::MaxNumStepReached { x, n_step } => Error::msg(format!(
-            "simulation: more than {n_step} steps before t = {x:.6} s; loosen --rtol or check the model"
+            "simulation: more than {n_step} steps before t = {x:.6} s; {LIKELY_CAUSE}"
         )),
         IntegrationError::StepSizeUnderflow { x } => Error::msg(format!(
             "simulation: step size underflow at t = {x:.6} s (the equations may be singular there)"
@@ -324,6 +444,11 @@ impl<'e> Stepper<'e> {
             events: Vec::new(),
             stats: Stats::default(),
             max_events: 100_000,
+            max_steps: 2_000_000,
+            run: (t0, 0, t0),
+            events_here: 0,
+            last_event_t: f64::NEG_INFINITY,
+            tiny_run: 0,
         };
         if let Method::Dopri5 { rtol, atol } = method
             && !(rtol > 0.0 && atol > 0.0 && rtol.is_finite() && atol.is_finite())
@@ -523,52 +648,169 @@ impl<'e> Stepper<'e> {
 
     /// Integrates up to `t_target`, handling every event on the way.
     pub fn advance_to(&mut self, t_target: f64) -> Result<()> {
+        self.begin_run(t_target)?;
+        while !self.advance_once(t_target)? {}
+        Ok(())
+    }
+
+    /// Simulates up to the last of `times` (increasing) and samples the
+    /// named quantities at each, dropping the solution as soon as no later
+    /// sample (or sensor delay) needs it: memory follows the output grid,
+    /// not the number of steps.
+    pub fn run_sampled(&mut self, times: &[f64], names: &[String]) -> Result<Vec<Vec<f64>>> {
+        self.run_sampled_observing(times, names, &mut |_| {})
+    }
+
+    /// `run_sampled`, showing each piece of the solution to `observe`
+    /// before it is dropped (or at the end).
+    pub fn run_sampled_observing(
+        &mut self,
+        times: &[f64],
+        names: &[String],
+        observe: &mut dyn FnMut(&Segment),
+    ) -> Result<Vec<Vec<f64>>> {
+        let Some(&t_end) = times.last() else {
+            return Ok(Vec::new());
+        };
+        let delay = self.max_delay();
+        self.begin_run(t_end)?;
+        let mut rows = Vec::with_capacity(times.len());
+        let mut next = 0;
+        loop {
+            let done = self.advance_once(t_end)?;
+            let upto = if done {
+                times.len()
+            } else {
+                times.partition_point(|&t| t <= self.t)
+            };
+            if upto > next {
+                rows.extend(self.solution().sample(&times[next..upto], names)?);
+                next = upto;
+            }
+            if done {
+                self.segments.iter().for_each(&mut *observe);
+                return Ok(rows);
+            }
+            let keep_from = times.get(next).copied().unwrap_or(self.t) - delay;
+            let old = self.segments.partition_point(|s| s.t_end < keep_from);
+            let old = old.min(self.segments.len().saturating_sub(1));
+            self.segments.drain(..old).for_each(|s| observe(&s));
+        }
+    }
+
+    /// The longest sensor delay (seconds), evaluated with the parameters.
+    fn max_delay(&self) -> f64 {
+        let roots: Vec<_> = self
+            .ev
+            .model
+            .quantities
+            .iter()
+            .filter_map(|q| q.delay)
+            .collect();
+        if roots.is_empty() {
+            return 0.0;
+        }
+        let p = self.params();
+        let leaves = crate::ir::expr::Leaves {
+            params: &p,
+            states: &self.x,
+            inputs: &[],
+            time: self.t,
+            modes: &[],
+        };
+        self.ev
+            .model
+            .dag
+            .eval_many(&roots, &leaves)
+            .into_iter()
+            .fold(0.0, f64::max)
+    }
+
+    fn begin_run(&mut self, t_target: f64) -> Result<()> {
         if !t_target.is_finite() {
             return Err(Error::msg("the end time is not finite"));
         }
+        if let Method::Rk4 { step } = self.method {
+            let needed = (t_target - self.t) / step;
+            if needed > self.max_steps as f64 {
+                return Err(Error::msg(format!(
+                    "simulation: RK4 with a step of {step:.3e} s needs {needed:.3e} steps to reach t = {t_target:.6} s, more than the budget of {}; use a larger --step, or the adaptive dopri5",
+                    self.max_steps
+                )));
+            }
+        }
+        self.run = (self.t, self.stats.steps, t_target);
+        self.tiny_run = 0;
+        self.events_here = 0;
+        self.last_event_t = f64::NEG_INFINITY;
+        Ok(())
+    }
+
+    fn budget(&self) -> Budget {
+        let (t_begin, steps0, t_target) = self.run;
+        Budget {
+            t_begin,
+            t_target,
+            h_min: 1e-12 * (t_target - t_begin).abs().max(t_target.abs()).max(1e-3),
+            steps_before: self.stats.steps - steps0,
+            max_steps: self.max_steps,
+            tiny_run: self.tiny_run,
+        }
+    }
+
+    /// One solver run toward `t_target` and what ends it; true when there.
+    fn advance_once(&mut self, t_target: f64) -> Result<bool> {
         let tiny = 1e-13 * t_target.abs().max(1.0);
-        let mut events_here = 0usize;
-        let mut last_event_t = f64::NEG_INFINITY;
-        while self.t < t_target - tiny {
-            let seg_end = match self.breakpoint_after(self.t) {
-                Some(b) if b < t_target => b,
-                _ => t_target,
-            };
-            let (dense, stopped, t_prev, t_stop) = self.integrate(seg_end)?;
-            if !stopped {
+        if self.t >= t_target - tiny {
+            return Ok(true);
+        }
+        let seg_end = match self.breakpoint_after(self.t) {
+            Some(b) if b < t_target => b,
+            _ => t_target,
+        };
+        let (dense, end) = self.integrate(seg_end)?;
+        let (t_prev, t_stop) = match end {
+            End::Reached => {
                 let mut y = Vec::new();
                 dense.at(seg_end, &mut y);
                 self.finish_segment(dense, seg_end, y)?;
-                continue;
+                return Ok(self.t >= t_target - tiny);
             }
-            // Locate the earliest event within (t_prev, t_stop].
-            let (t_e, cand) = self.locate(&dense, t_prev, t_stop);
-            let mut y = Vec::new();
-            dense.at(t_e, &mut y);
-            self.finish_segment(dense, t_e, y)?;
-            if let Some(c) = cand {
-                self.transition(c);
+            End::Chunk(t) => {
+                let mut y = Vec::new();
+                dense.at(t, &mut y);
+                self.finish_segment(dense, t, y)?;
+                return Ok(self.t >= t_target - tiny);
             }
-            self.stats.events += 1;
-            if self.events.len() > self.max_events {
+            End::Event(a, b) => (a, b),
+        };
+        // Locate the earliest event within (t_prev, t_stop].
+        let (t_e, cand) = self.locate(&dense, t_prev, t_stop);
+        let mut y = Vec::new();
+        dense.at(t_e, &mut y);
+        self.finish_segment(dense, t_e, y)?;
+        if let Some(c) = cand {
+            self.transition(c);
+        }
+        self.stats.events += 1;
+        if self.events.len() > self.max_events {
+            return Err(Error::msg(format!(
+                "simulation: more than {} events before t = {:.6} s",
+                self.max_events, self.t
+            )));
+        }
+        if (t_e - self.last_event_t).abs() <= 1e-10 * t_e.abs().max(1.0) {
+            self.events_here += 1;
+            if self.events_here > 200 {
                 return Err(Error::msg(format!(
-                    "simulation: more than {} events before t = {:.6} s",
-                    self.max_events, self.t
+                    "simulation: the switches chatter at t = {t_e:.9} s (more than 200 events at one instant); a mode change and its return keep triggering each other"
                 )));
             }
-            if (t_e - last_event_t).abs() <= 1e-10 * t_e.abs().max(1.0) {
-                events_here += 1;
-                if events_here > 200 {
-                    return Err(Error::msg(format!(
-                        "simulation: the switches chatter at t = {t_e:.9} s (more than 200 events at one instant); a mode change and its return keep triggering each other"
-                    )));
-                }
-            } else {
-                events_here = 0;
-            }
-            last_event_t = t_e;
+        } else {
+            self.events_here = 0;
         }
-        Ok(())
+        self.last_event_t = t_e;
+        Ok(self.t >= t_target - tiny)
     }
 
     fn finish_segment(&mut self, dense: Dense, t_end: f64, y: Vec<f64>) -> Result<()> {
@@ -591,106 +833,128 @@ impl<'e> Stepper<'e> {
     }
 
     /// One integration run from the current state toward `t_end`; stops at
-    /// the first step after which a switch is inconsistent.
-    fn integrate(&mut self, t_end: f64) -> Result<(Dense, bool, f64, f64)> {
-        let span = t_end - self.t;
+    /// the first step after which a switch is inconsistent, or when its
+    /// dense record is full.
+    fn integrate(&mut self, t_end: f64) -> Result<(Dense, End)> {
         match self.method {
-            Method::Dopri5 { rtol, atol } => {
-                let rec = Record::new(self.t);
-                let sys = self.sys(&rec);
-                let h0 = if self.h > 0.0 { self.h.min(span) } else { 0.0 };
-                let mut com = ContinuousOutputModel::default();
-                let mut solver = Dopri5::from_param(
-                    sys,
-                    self.t,
-                    t_end,
-                    span,
-                    DVector::from_vec(self.x.clone()),
-                    rtol,
-                    atol,
-                    0.9,
-                    0.04,
-                    0.2,
-                    10.0,
-                    span,
-                    h0,
-                    10_000_000,
-                    1000,
-                    OutputType::Continuous,
-                );
-                let r = solver.integrate_with_continuous_output_model(&mut com);
-                drop(solver);
-                self.stats.rhs_evals += rec.evals.get();
-                let st = r.map_err(integration_error)?;
-                self.stats.steps += u64::from(st.accepted_steps);
-                let (t_prev, t_stop, stopped) =
-                    (rec.t_prev.get(), rec.t_last.get(), rec.stopped.get());
-                if rec.bad.get() {
-                    return Err(Error::msg(format!(
-                        "simulation: the mass matrix became singular near t = {t_stop:.6} s"
-                    )));
-                }
-                let last = t_stop - t_prev;
-                if last > 0.0 && (!stopped || last < span) {
-                    self.h = last;
-                }
-                Ok((Dense::Dopri(com), stopped, t_prev, t_stop))
+            Method::Dopri5 { rtol, atol } => self.integrate_dopri(t_end, rtol, atol),
+            Method::Rk4 { step } => self.integrate_rk4(t_end, step),
+        }
+    }
+
+    fn integrate_dopri(&mut self, t_end: f64, rtol: f64, atol: f64) -> Result<(Dense, End)> {
+        let span = t_end - self.t;
+        let budget = self.budget();
+        let rec = Record::new(self.t, budget);
+        let sys = self.sys(&rec);
+        let h0 = if self.h > 0.0 { self.h.min(span) } else { 0.0 };
+        let mut com = ContinuousOutputModel::default();
+        // The solver's own step limit (rejected steps included) is beyond
+        // the budget of accepted steps, which `Record` applies.
+        let max_steps = u32::try_from(4 * budget.max_steps + 1000).unwrap_or(u32::MAX);
+        let mut solver = Dopri5::from_param(
+            sys,
+            self.t,
+            t_end,
+            span,
+            DVector::from_vec(self.x.clone()),
+            rtol,
+            atol,
+            0.9,
+            0.04,
+            0.2,
+            10.0,
+            span,
+            h0,
+            max_steps,
+            1000,
+            OutputType::Continuous,
+        );
+        let r = solver.integrate_with_continuous_output_model(&mut com);
+        drop(solver);
+        self.stats.rhs_evals += rec.evals.get();
+        let st = r.map_err(integration_error)?;
+        self.stats.steps += u64::from(st.accepted_steps);
+        self.tiny_run = rec.tiny_run.get();
+        if let Some(a) = rec.abort.get() {
+            return Err(abort_error(a, &budget));
+        }
+        let (t_prev, t_stop, stopped) = (rec.t_prev.get(), rec.t_last.get(), rec.stopped.get());
+        if rec.bad.get() {
+            return Err(Error::msg(format!(
+                "simulation: the mass matrix became singular near t = {t_stop:.6} s"
+            )));
+        }
+        let last = t_stop - t_prev;
+        if last > 0.0 && (!stopped || last < span) {
+            self.h = last;
+        }
+        let end = if stopped {
+            End::Event(t_prev, t_stop)
+        } else if rec.chunked.get() && t_stop < t_end {
+            End::Chunk(t_stop)
+        } else {
+            End::Reached
+        };
+        Ok((Dense::Dopri(com), end))
+    }
+
+    fn integrate_rk4(&mut self, t_end: f64, step: f64) -> Result<(Dense, End)> {
+        let mut t = self.t;
+        let mut y = self.x.clone();
+        let n = y.len();
+        let mut ts = vec![t];
+        let mut ys = vec![y.clone()];
+        let mut fs = vec![self.slope(t, &y)];
+        let mut end = End::Reached;
+        let budget = self.budget();
+        let mut taken = 0u64;
+        while t < t_end - 1e-13 * t_end.abs().max(1.0) {
+            if taken >= CHUNK_STEPS {
+                end = End::Chunk(t);
+                break;
             }
-            Method::Rk4 { step } => {
-                let mut t = self.t;
-                let mut y = self.x.clone();
-                let n = y.len();
-                let mut ts = vec![t];
-                let mut ys = vec![y.clone()];
-                let mut fs = vec![self.slope(t, &y)];
-                let mut stopped = false;
-                let mut t_prev = t;
-                while t < t_end - 1e-13 * t_end.abs().max(1.0) {
-                    // Exactly one RK4 step: ode_solvers takes ceil((x_end - x) / h)
-                    // steps, so h must be the representable difference.
-                    let t_next = if t_end - t <= step { t_end } else { t + step };
-                    let h = t_next - t;
-                    let rec = Record::new(t);
-                    let mut solver =
-                        Rk4::new(self.sys(&rec), t, DVector::from_vec(y.clone()), t_next, h);
-                    let r = solver.integrate();
-                    let yn = solver
-                        .y_out()
-                        .last()
-                        .map(|v| v.as_slice().to_vec())
-                        .unwrap_or_else(|| vec![f64::NAN; n]);
-                    drop(solver);
-                    r.map_err(integration_error)?;
-                    self.stats.rhs_evals += rec.evals.get();
-                    t_prev = t;
-                    t = t_next;
-                    y = yn;
-                    ts.push(t);
-                    fs.push(self.slope(t, &y));
-                    ys.push(y.clone());
-                    self.stats.steps += 1;
-                    if y.iter().any(|v| !v.is_finite()) || rec.bad.get() {
-                        return Err(Error::msg(format!(
-                            "simulation: the state became non-finite near t = {t:.6} s"
-                        )));
-                    }
-                    if rec.stopped.get() {
-                        stopped = true;
-                        break;
-                    }
-                }
-                Ok((
-                    Dense::Hermite {
-                        t: ts,
-                        y: ys,
-                        f: fs,
-                    },
-                    stopped,
-                    t_prev,
-                    t,
-                ))
+            // Exactly one RK4 step: ode_solvers takes ceil((x_end - x) / h)
+            // steps, so h must be the representable difference.
+            let t_next = if t_end - t <= step { t_end } else { t + step };
+            let h = t_next - t;
+            let rec = Record::new(t, budget);
+            let mut solver = Rk4::new(self.sys(&rec), t, DVector::from_vec(y.clone()), t_next, h);
+            let r = solver.integrate();
+            let yn = solver
+                .y_out()
+                .last()
+                .map(|v| v.as_slice().to_vec())
+                .unwrap_or_else(|| vec![f64::NAN; n]);
+            drop(solver);
+            r.map_err(integration_error)?;
+            self.stats.rhs_evals += rec.evals.get();
+            let t_prev = t;
+            t = t_next;
+            y = yn;
+            ts.push(t);
+            fs.push(self.slope(t, &y));
+            ys.push(y.clone());
+            self.stats.steps += 1;
+            taken += 1;
+            if y.iter().any(|v| !v.is_finite()) || rec.bad.get() {
+                return Err(Error::msg(format!(
+                    "simulation: the state became non-finite near t = {t:.6} s"
+                )));
+            }
+            if rec.stopped.get() {
+                end = End::Event(t_prev, t);
+                break;
             }
         }
+        Ok((
+            Dense::Hermite {
+                t: ts,
+                y: ys,
+                f: fs,
+            },
+            end,
+        ))
     }
 
     fn sys<'s>(&'s self, rec: &'s Record) -> Sys<'s> {

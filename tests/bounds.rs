@@ -1,0 +1,99 @@
+//! Every integration is bounded: a run that crawls (a value out of scale,
+//! extreme stiffness) ends with the time it reached and the likely cause,
+//! `check` warns about such values, and a long run on a coarse grid keeps
+//! only what its output needs.
+
+mod common;
+
+use common::*;
+use msk::eval::Evaluator;
+use msk::sim::{Inputs, Method, Stepper};
+
+fn stepper_error(c: &msk::compile::Compiled, method: Method, t_end: f64) -> (String, u64) {
+    let ev = Evaluator::new(c.model.clone());
+    let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, method).unwrap();
+    let e = st.advance_to(t_end).expect_err("the run must fail");
+    (e.render(), st.stats.steps)
+}
+
+#[test]
+fn a_stiffness_of_1e308_fails_fast_naming_the_time_and_the_cause() {
+    let c = load("hill_modified.msk", None, None, &["k_p=1e308N/m"]);
+    assert!(
+        c.render_warnings().contains("beyond any physical scale"),
+        "{}",
+        c.render_warnings()
+    );
+    assert!(
+        c.render_warnings().contains("1e308"),
+        "{}",
+        c.render_warnings()
+    );
+    let (e, steps) = stepper_error(&c, dopri(1e-8), 10.0);
+    assert!(e.contains("step size fell"), "{e}");
+    assert!(e.contains("at t = "), "{e}");
+    assert!(e.contains("out of scale"), "{e}");
+    // Ended by the minimum step after about a thousand steps, not after millions.
+    assert!(steps < 10_000, "{steps} steps");
+}
+
+#[test]
+fn absurd_gravity_is_warned_about() {
+    let text = std::fs::read_to_string(model("hill_modified.msk"))
+        .unwrap()
+        .replace(
+            "gravity g down",
+            "gravity 123456789012345678901234567890 m/s^2 down",
+        );
+    assert!(text.contains("123456789012345678901234567890"));
+    let c = from_text(&text, &[]);
+    let w = c.render_warnings();
+    assert!(w.contains("gravity is 1.2345678901234568e29 m/s^2"), "{w}");
+}
+
+#[test]
+fn rk4_refuses_a_run_beyond_its_step_budget_before_starting() {
+    let c = load("pendulum.msk", None, None, &[]);
+    for (step, t_end) in [(1e-3, 1e6), (1e-12, 1.0)] {
+        let (e, steps) = stepper_error(&c, Method::Rk4 { step }, t_end);
+        assert!(e.contains("RK4") && e.contains("budget"), "{e}");
+        assert_eq!(steps, 0);
+    }
+}
+
+#[test]
+fn a_step_budget_ends_a_run_that_would_take_too_long() {
+    let c = load("pendulum.msk", None, None, &[]);
+    let ev = Evaluator::new(c.model.clone());
+    let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, dopri(1e-8)).unwrap();
+    st.max_steps = 3_000;
+    let e = st.advance_to(1e4).expect_err("over budget").render();
+    assert!(e.contains("more than 3000 steps before t = "), "{e}");
+    assert!(st.stats.steps <= 3_010, "{}", st.stats.steps);
+}
+
+#[test]
+fn memory_of_a_long_run_on_a_coarse_grid_follows_the_grid() {
+    // About 150,000 steps, sampled at 11 times: the simulator keeps a few
+    // pieces of at most 20,000 steps, not the whole run.
+    let c = load("pendulum.msk", None, None, &[]);
+    let ev = Evaluator::new(c.model.clone());
+    let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, dopri(1e-10)).unwrap();
+    let times: Vec<f64> = (0..=10).map(|k| k as f64 * 200.0).collect();
+    let names = vec![c.model.states[0].name.clone()];
+    let mut pieces = 0;
+    let rows = st
+        .run_sampled_observing(&times, &names, &mut |_| pieces += 1)
+        .unwrap();
+    assert_eq!(rows.len(), times.len());
+    assert!(st.stats.steps > 100_000, "{} steps", st.stats.steps);
+    assert!(pieces >= 5, "{pieces} pieces");
+    assert!(st.segments.len() <= 2, "{} pieces kept", st.segments.len());
+    // The same samples as a run that keeps everything.
+    let mut full = Stepper::new(&ev, None, 0.0, None, Inputs::Model, dopri(1e-10)).unwrap();
+    full.advance_to(2000.0).unwrap();
+    let want = full.solution().sample(&times, &names).unwrap();
+    for (a, b) in rows.iter().zip(&want) {
+        assert!((a[0] - b[0]).abs() < 1e-12, "{a:?} vs {b:?}");
+    }
+}
