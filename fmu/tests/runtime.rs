@@ -2,6 +2,10 @@
 //! every misuse, the known pitfalls of real clients, FMU state, directional
 //! derivatives, tunable parameters and independent instances in threads.
 
+// SAFETY: these tests call the FMU's C functions directly, with instance
+// pointers from the host and arrays of the stated lengths.
+#![allow(unsafe_code)]
+
 mod common;
 
 use msk::eval::Evaluator;
@@ -318,7 +322,7 @@ fn steps_equal_the_stepper_and_msk_simulate() {
 
     // Free swing: the FMU at 5 ms steps against `msk simulate` (one integration).
     let j = started(&fmu, None, None);
-    let run = msk::cli::simulate(&c, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
+    let run = msk::sim::run_on_grid(&c.model, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
     let mut worst: f64 = 0.0;
     for (k, w) in run.times.windows(2).enumerate() {
         assert_eq!(j.do_step(w[0], w[1] - w[0]), OK);
@@ -343,7 +347,7 @@ fn at_equal_tight_tolerances_the_fmu_equals_msk_simulate_to_1e9() {
         rtol: tol,
         atol: tol * 1e-2,
     };
-    let run = msk::cli::simulate(&c, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
+    let run = msk::sim::run_on_grid(&c.model, method, 2.0, 0.005, &["theta".to_string()]).unwrap();
     let mut worst: f64 = 0.0;
     for (k, w) in run.times.windows(2).enumerate() {
         assert_eq!(j.do_step(w[0], w[1] - w[0]), OK);
@@ -486,13 +490,23 @@ fn every_misuse_returns_error_with_a_message() {
         "not allowed",
         &mut statuses,
     );
-    // Bad values and references.
+    // Values outside their range or domain: fmi2Discard.
+    assert_eq!(i.enter_initialization_mode(), OK);
     for (vr, v, what, text) in [
         (f1, f64::NAN, "NaN input", "finite"),
         (f1, f64::INFINITY, "infinite input", "finite"),
         (k_m1, f64::NEG_INFINITY, "infinite parameter", "finite"),
         (k_m1, 5000.0, "parameter above max", "maximum"),
         (f1, -1.0, "negative contractile force", "minimum"),
+    ] {
+        let s = i.set_real(&[vr], &[v]);
+        assert_eq!(s, DISCARD, "{what} returned {s}");
+        let m = i.last_message();
+        assert!(m.contains(text), "{what}: message `{m}` lacks `{text}`");
+    }
+    assert_eq!(i.reset(), OK);
+    // Wrong references.
+    for (vr, v, what, text) in [
         (theta, 1.0, "setting an output", "cannot be set"),
         (
             bad_vr,
@@ -607,15 +621,6 @@ fn every_misuse_returns_error_with_a_message() {
         "not a serialised",
         &mut statuses,
     );
-    // An error leaves the instance in the error state until reset.
-    assert_eq!(i.enter_initialization_mode(), OK);
-    statuses.push(i.set_real(&[f1], &[f64::NAN]));
-    assert_eq!(
-        i.exit_initialization_mode(),
-        ERROR,
-        "calls after an error are refused"
-    );
-    assert_eq!(i.reset(), OK);
     // After all that, a normal run works.
     assert_eq!(i.setup_experiment(None, 0.0, Some(1.0)), OK);
     assert_eq!(i.enter_initialization_mode(), OK);
@@ -630,7 +635,7 @@ fn every_misuse_returns_error_with_a_message() {
         "not allowed in state Terminated",
         &mut statuses,
     );
-    assert!(!statuses.contains(&DISCARD), "fmi2Discard returned");
+    assert!(statuses.iter().all(|s| *s == ERROR));
     drop(i);
 
     // Instantiation failures return NULL with a message.
@@ -927,7 +932,14 @@ fn msk_run_drives_any_fmu() {
         },
     )
     .unwrap();
-    let sim = msk::cli::simulate(&c, Method::default(), 1.0, 0.01, &["theta".to_string()]).unwrap();
+    let sim = msk::sim::run_on_grid(
+        &c.model,
+        Method::default(),
+        1.0,
+        0.01,
+        &["theta".to_string()],
+    )
+    .unwrap();
     let k = r.names.iter().position(|n| n == "theta").unwrap();
     for (a, b) in r.rows.iter().zip(&sim.rows) {
         assert!((a[k] - b[0]).abs() < 1e-6);

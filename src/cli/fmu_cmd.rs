@@ -45,28 +45,61 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         sets: vec![],
     };
     let c = super::compile_file(&a.model.file, &opts)?;
-    let runtime = package::find_or_build_runtime()?;
-    let built = package::build(&c.model, &runtime, &a.out)?;
+    let built = package::build_with(&c.model, &package::load_runtime()?, &a.out)?;
     for w in &built.warnings {
         eprintln!("warning: {w}");
     }
     eprintln!(
-        "wrote {} (model identifier {}, {} variables, GUID {})",
+        "wrote {} ({}; model identifier {}, {} variables, GUID {})",
         a.out.display(),
+        package::human_size(built.bytes),
         built.model_identifier,
         built.n_variables,
         built.guid
     );
+    for line in host_notes(&c.model) {
+        eprintln!("note: {line}");
+    }
     Ok(())
+}
+
+/// What a host must know to drive the FMU as `msk simulate` runs the model.
+fn host_notes(model: &crate::ir::Model) -> Vec<String> {
+    use crate::ir::StateKind;
+    let mut notes = Vec::new();
+    let inputs: Vec<&str> = model.inputs.iter().map(|u| u.name.as_str()).collect();
+    if !inputs.is_empty() {
+        notes.push(format!(
+            "inputs {} play the experiment's signals until the host sets them, then hold the host's values",
+            inputs.join(", ")
+        ));
+    }
+    let coords: Vec<&str> = model
+        .states
+        .iter()
+        .filter(|s| matches!(s.kind, StateKind::Position(_) | StateKind::Velocity(_)))
+        .map(|s| s.name.as_str())
+        .collect();
+    if !coords.is_empty() {
+        notes.push(format!(
+            "states are not settable: a host sets where {} start{} with {}",
+            coords.join(", "),
+            if coords.len() == 1 { "s" } else { "" },
+            coords
+                .iter()
+                .map(|c| format!("`{c}.start`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    notes
 }
 
 /// A `--set` value in SI: `NAME=VALUE[unit]`; a coordinate name means its
 /// start value (`theta=45deg` is `theta.start`).
 fn parse_set(md: &host::ModelDescription, s: &str) -> Result<(String, f64)> {
-    let (name, value) = s
-        .split_once('=')
+    let (name, value) = crate::syntax::split_assignment(s)
         .ok_or_else(|| Error::msg(format!("--set {s}: expected NAME=VALUE")))?;
-    let name = name.trim();
     // parse_quantity returns the value in SI.
     let (si, unit) = crate::syntax::parse_quantity(value.trim())
         .map_err(|e| Error::msg(format!("--set {s}: {e}")))?;

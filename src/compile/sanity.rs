@@ -371,7 +371,7 @@ impl Ctx<'_> {
         let roots: Vec<NodeId> = checks
             .iter()
             .map(|c| c.expr)
-            .chain(self.mech.mass_matrix.iter().copied())
+            .chain(self.mass_check_roots().iter().copied())
             .collect();
         let mut failed = vec![false; checks.len()];
         let mut mass_failed = false;
@@ -390,32 +390,48 @@ impl Ctx<'_> {
                     );
                 }
             }
-            if !mass_failed && n > 0 {
-                let mm = nalgebra::DMatrix::from_row_slice(n, n, &v[checks.len()..]);
-                if !mm.iter().all(|x| x.is_finite())
-                    || nalgebra::linalg::Cholesky::new(mm).is_none()
-                {
-                    mass_failed = true;
-                    let at = self.show_coords(&q);
-                    let span = self
-                        .file
-                        .segments
-                        .iter()
-                        .find(|s| matches!(s.kind, crate::syntax::ast::SegmentKind::Moving(_)))
-                        .map(|s| s.name.span)
-                        .unwrap_or_default();
-                    self.push(
+            if !mass_failed && n > 0 && !self.positive_definite(&v[checks.len()..]) {
+                mass_failed = true;
+                let at = self.show_coords(&q);
+                let span = self
+                    .file
+                    .segments
+                    .iter()
+                    .find(|s| matches!(s.kind, crate::syntax::ast::SegmentKind::Moving(_)))
+                    .map(|s| s.name.span)
+                    .unwrap_or_default();
+                self.push(
                         Diagnostic::error(format!("the mass matrix is not positive definite (at {at})"))
                             .at(span)
                             .help("a coordinate moves no mass or inertia there: give the segment an inertia, or check a slider's axis"),
                     );
-                }
             }
         }
         // Jumps only mean something where the geometry is valid.
         if !failed.contains(&true) {
             self.continuity();
         }
+    }
+
+    /// What shows M positive definite: M itself, or the recursion's pivots.
+    fn mass_check_roots(&self) -> &[NodeId] {
+        if self.mech.pivots.is_empty() {
+            &self.mech.mass_matrix
+        } else {
+            &self.mech.pivots
+        }
+    }
+
+    fn positive_definite(&self, values: &[f64]) -> bool {
+        let n = self.mech.dof;
+        if !values.iter().all(|x| x.is_finite()) {
+            return false;
+        }
+        if !self.mech.pivots.is_empty() {
+            return values.iter().all(|&d| d > 0.0);
+        }
+        let mm = nalgebra::DMatrix::from_row_slice(n, n, values);
+        nalgebra::linalg::Cholesky::new(mm).is_some()
     }
 
     fn start_span(&self, i: usize) -> Option<Span> {
