@@ -9,8 +9,10 @@
 // `!(x > 0.0)` is written on purpose: it refuses NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod continuity;
 pub mod contractile;
 pub mod lower;
+mod magnitude;
 mod mechanics;
 mod muscles;
 pub mod names;
@@ -19,6 +21,7 @@ mod passive;
 mod recursive;
 mod sanity;
 pub mod session;
+mod wrapping;
 
 pub use mechanics::{Form, RECURSIVE_FROM};
 
@@ -209,6 +212,8 @@ pub(crate) struct Ctx<'a> {
     pub elastic: Vec<NodeId>,
     /// Muscle-path geometry for `sanity` to check over the ranges.
     pub geometry: Vec<sanity::GeomCheck>,
+    /// Muscle lengths and moment arms for `continuity` to sweep for jumps.
+    pub paths: Vec<sanity::PathCheck>,
     /// Sensors being lowered (a sensor may not read itself).
     pub pending_dynamic: HashSet<String>,
 
@@ -254,6 +259,7 @@ impl<'a> Ctx<'a> {
             duration: None,
             duration_expr: None,
             geometry: Vec::new(),
+            paths: Vec::new(),
             elastic: Vec::new(),
             name_kinds: HashMap::new(),
             chain: 0,
@@ -295,6 +301,7 @@ impl<'a> Ctx<'a> {
             return Ok(());
         }
         self.check_other_subjects();
+        self.warn_absurd_magnitudes();
         self.build_gravity();
         self.build_tree();
         if self.has_errors() {
