@@ -99,8 +99,10 @@ fn initial_attributes_are_what_the_runtime_does() {
         // Exact: start values keep their declared values whatever the
         // parameters are set to, and states start there; parameters keep
         // theirs whatever the start values are.
-        let (starts, plain): (Vec<_>, Vec<_>) =
-            params.iter().partition(|v| v.name.ends_with(".start"));
+        let (starts, plain): (Vec<&host::Variable>, Vec<&host::Variable>) = params
+            .iter()
+            .copied()
+            .partition(|v| v.name.ends_with(".start"));
         for (moved_set, kept) in [(&plain, &starts), (&starts, &plain)] {
             let i = in_init(&fmu);
             for o in moved_set.iter() {
@@ -377,7 +379,10 @@ fn worst_against_simulator(
     let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, Method::default()).unwrap();
     let times = msk::sim::grid(0.0, 1.0, 0.005);
     st.advance_to(1.0).unwrap();
-    let sim = st.solution().sample(&times, &[state.name.clone()]).unwrap();
+    let sim = st
+        .solution()
+        .sample(&times, std::slice::from_ref(&state.name))
+        .unwrap();
     rows.iter()
         .zip(&sim)
         .map(|(a, b)| (a[0] - b[0]).abs())
