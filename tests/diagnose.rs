@@ -47,9 +47,25 @@ fn simulated_in(
     seed: u64,
     sigma: f64,
 ) -> Table {
+    simulated_as(text, None, exp, output, column, t_end, seed, sigma)
+}
+
+/// `simulated_in` for a subject of the model (its default when None).
+#[allow(clippy::too_many_arguments)]
+fn simulated_as(
+    text: &str,
+    subject: Option<&str>,
+    exp: &str,
+    output: &str,
+    column: &str,
+    t_end: f64,
+    seed: u64,
+    sigma: f64,
+) -> Table {
     let c = compile(
         &Source::new("truth.msk", text),
         &Options {
+            subject: subject.map(String::from),
             experiment: Some(exp.into()),
             ..Options::default()
         },
@@ -117,6 +133,12 @@ fn expect(d: &Diagnosis, effect: &str, param: &str, truth: f64, map: fn(f64) -> 
         "{param}: {v} vs {truth}\n{}",
         d.text()
     );
+    let (lo, hi) = (map(p.ci95[0]), map(p.ci95[1]));
+    assert!(
+        lo <= truth && truth <= hi,
+        "{param}: the truth {truth} is outside [{lo}, {hi}]\n{}",
+        d.text()
+    );
     assert!(
         d.after.rmse <= 1.2 * SIGMA,
         "after {}\n{}",
@@ -136,21 +158,12 @@ fn with_joint_item(text: &str, item: &str) -> String {
 }
 
 #[test]
-fn coulomb_friction_found() {
-    let base = model_text("pendulum.msk");
-    let truth = with_joint_item(&base, "friction 1e-3 N m");
-    let d = run(&base, simulated(&truth, "theta", 1));
-    expect(&d, "coulomb_friction", "mu_pivot", 1e-3, |v| v);
-    assert!(d.augmented.contains("friction mu_pivot"));
-}
-
-#[test]
-fn diagnose_reports_progress_per_candidate() {
+fn coulomb_friction_found_with_progress_per_candidate() {
     let base = model_text("pendulum.msk");
     let truth = with_joint_item(&base, "friction 1e-3 N m");
     let spec = TrialSpec {
         label: "release".into(),
-        table: simulated(&truth, "theta", 12),
+        table: simulated(&truth, "theta", 1),
         units: vec![],
         experiment: Some("release".into()),
         sets: vec![],
@@ -166,6 +179,9 @@ fn diagnose_reports_progress_per_candidate() {
         &opts,
     )
     .unwrap();
+    expect(&d, "coulomb_friction", "mu_pivot", 1e-3, |v| v);
+    assert!(d.augmented.contains("friction mu_pivot"));
+    // One step of the progress bar per candidate refitted.
     assert!(!d.candidates.is_empty());
     assert_eq!(bar.position(), d.candidates.len() as u64);
     assert!(bar.message().contains("stage"), "{}", bar.message());
@@ -503,6 +519,8 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
             "--json",
             "-o",
             &aug.display().to_string(),
+            "--plot",
+            &dir.path().join("d.svg").display().to_string(),
         ])
         .current_dir(root())
         .output()
@@ -544,6 +562,28 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
     // The global search is reported: starts run and how many agreed.
     assert!(j["starts"].as_u64().unwrap() >= 2, "{j}");
     assert!(j["starts_reproducing_best"].as_u64().unwrap() >= 2, "{j}");
+    // The plot shows the trial measured, before and after, and both
+    // residuals.
+    let svg = std::fs::read_to_string(dir.path().join("d.svg")).unwrap();
+    let texts: Vec<&str> = svg
+        .split("<text")
+        .skip(1)
+        .filter_map(|t| t.split_once('>').map(|(_, r)| r))
+        .filter_map(|r| r.split("</text>").next())
+        .map(str::trim)
+        .collect();
+    for label in [
+        "measured",
+        "before",
+        "after",
+        "residual before",
+        "residual after",
+    ] {
+        assert!(
+            texts.contains(&label),
+            "{label} missing from the plot: {texts:?}"
+        );
+    }
     let check = std::process::Command::new(env!("CARGO_BIN_EXE_msk"))
         .args(["check", &aug.display().to_string()])
         .output()
@@ -606,5 +646,235 @@ fn demo_friction_example_reaches_the_global_optimum() {
         d.text()
     );
     assert!(d.fit.reproduced >= 2, "{}", d.text());
+    assert!(!d.exhausted, "{}", d.text());
+}
+
+/// A case of the simulated suite: the effects adopted are exactly
+/// `wanted` (each, or one of its reported equivalents), each hidden value
+/// lies inside its reported 95 % interval (from the adopted fit, or from
+/// the equivalent's own refit), and the after-RMSE is within 1.25 noise.
+fn adopts(d: &Diagnosis, wanted: &[&str], hidden: &[(&str, f64)], sigma: f64) {
+    assert_eq!(d.effects.len(), wanted.len(), "{}", d.text());
+    for w in wanted {
+        let ok = d.effects.iter().any(|e| e == w)
+            || d.equivalences
+                .iter()
+                .any(|q| q.equivalent == *w && d.effects.contains(&q.chosen));
+        assert!(ok, "{w} not adopted nor reported equivalent\n{}", d.text());
+    }
+    for (name, truth) in hidden {
+        let ci = match d.fit.param(name) {
+            Some(p) => p.ci95,
+            None => d
+                .candidates
+                .iter()
+                .filter(|c| c.note.is_none())
+                .flat_map(|c| c.params.iter())
+                .find(|(n, _, _)| n == name)
+                .map(|(_, _, ci)| *ci)
+                .unwrap_or_else(|| panic!("no {name}\n{}", d.text())),
+        };
+        assert!(
+            ci[0] <= *truth && *truth <= ci[1],
+            "{name}: the truth {truth} is outside {ci:?}\n{}",
+            d.text()
+        );
+    }
+    assert!(
+        d.after.rmse <= 1.25 * sigma,
+        "after {} vs noise {sigma}\n{}",
+        d.after.rmse,
+        d.text()
+    );
+}
+
+#[test]
+fn gravity_tilt_found_or_its_equivalent() {
+    let base = model_text("pendulum.msk");
+    let truth = base.replace("9.81 m/s^2 down", "9.81 m/s^2 angle 2 deg");
+    let d = run(&base, simulated(&truth, "theta", 21));
+    adopts(
+        &d,
+        &["gravity_tilt"],
+        &[("gravity_tilt", 2f64.to_radians())],
+        SIGMA,
+    );
+}
+
+#[test]
+fn baseline_torque_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(&base, "torque 3e-3 N m");
+    let d = run(&base, simulated(&truth, "theta", 22));
+    adopts(&d, &["baseline_torque"], &[("tau0_pivot", 3e-3)], SIGMA);
+}
+
+#[test]
+fn joint_stiffness_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(&base, "spring 0.03 N m/rad rest 0.2 rad");
+    let d = run(&base, simulated(&truth, "theta", 23));
+    adopts(
+        &d,
+        &["joint_stiffness"],
+        &[("k_pivot", 0.03), ("rest_pivot", 0.2)],
+        SIGMA,
+    );
+}
+
+#[test]
+fn joint_limit_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(&base, "limit above 0.5 rad stiffness 2 N m/rad");
+    let d = run(&base, simulated(&truth, "theta", 24));
+    adopts(
+        &d,
+        &["joint_limit"],
+        &[("th_lim_pivot", 0.5), ("k_lim_pivot", 2.0)],
+        SIGMA,
+    );
+}
+
+#[test]
+fn nonlinear_passive_stiffness_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(
+        &base,
+        "passive above 0.5 rad stiffness 0.02 N m/rad curvature 10 rad^-1",
+    );
+    let d = run(&base, simulated(&truth, "theta", 25));
+    adopts(
+        &d,
+        &["nonlinear_passive_stiffness"],
+        &[("th_p_pivot", 0.5), ("k_p_pivot", 0.02)],
+        SIGMA,
+    );
+}
+
+#[test]
+fn two_effects_at_once_friction_and_sensor_offset() {
+    let base = model_text("pendulum.msk");
+    let truth = format!(
+        "{}\nsensor theta_s = theta offset 3 deg\n",
+        with_joint_item(&base, "friction 1e-3 N m")
+    );
+    let d = run(&base, simulated(&truth, "theta_s", 26));
+    adopts(
+        &d,
+        &["coulomb_friction", "sensor_offset"],
+        &[("mu_pivot", 1e-3), ("theta_offset", 3f64.to_radians())],
+        SIGMA,
+    );
+}
+
+/// Elbow trials of subject P2 (2 s, 2 mrad noise) simulated from `truth`
+/// reading `output`, diagnosed with the declared elbow model.
+fn elbow_case(truth: &str, output: &str, exps: &[&str], seed: u64) -> Diagnosis {
+    let sigma = 2e-3;
+    let specs: Vec<TrialSpec> = exps
+        .iter()
+        .enumerate()
+        .map(|(k, e)| TrialSpec {
+            label: e.to_string(),
+            table: simulated_as(
+                truth,
+                Some("P2"),
+                e,
+                output,
+                "theta",
+                2.0,
+                seed + k as u64,
+                sigma,
+            ),
+            units: vec![],
+            experiment: Some(e.to_string()),
+            sets: vec![],
+        })
+        .collect();
+    let opts = DiagnoseOptions {
+        fit: FitOptions {
+            subject: Some("P2".into()),
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    diagnose(
+        &Session::from_text("models/elbow.msk", model_text("elbow.msk")).unwrap(),
+        &specs,
+        &opts,
+    )
+    .unwrap_or_else(|e| panic!("{}", e.render()))
+}
+
+#[test]
+fn delayed_sensor_on_elbow_exp2_and_exp3_simulates_and_is_found() {
+    // The time_delay candidate on these trials once stopped with "the
+    // switches chatter": exp2 starts on the extension limit.
+    let truth = format!(
+        "{}\nsensor theta_s = theta delay 25 ms\n",
+        model_text("elbow.msk")
+    );
+    let d = elbow_case(&truth, "theta_s", &["exp2", "exp3"], 31);
+    for c in &d.candidates {
+        let note = c.note.as_deref().unwrap_or("");
+        assert!(!note.contains("refit failed"), "{}: {note}", c.effect);
+    }
+    adopts(&d, &["time_delay"], &[("theta_delay", 0.025)], 2e-3);
+}
+
+#[test]
+fn muscle_tone_found_on_two_elbow_trials() {
+    let truth = model_text("elbow.msk").replace(
+        "  contractile input F_ce1\n",
+        "  contractile input F_ce1\n  tone 2 N\n",
+    );
+    assert!(truth.contains("tone 2 N"));
+    let d = elbow_case(&truth, "theta", &["exp2", "exp3"], 41);
+    adopts(&d, &["muscle_tone"], &[("tone_biceps", 2.0)], 2e-3);
+}
+
+#[test]
+fn thesis_protocol_six_trials_seven_parameters_clean_gives_no_effect() {
+    // The bundled six trials (exp2 and exp3 with 0, 1 and 2 kg, from P2's
+    // values with 2 mrad noise) and the seven passive parameters declared
+    // as estimates: nothing is missing.
+    let specs: Vec<TrialSpec> = [
+        "exp2", "exp2_1kg", "exp2_2kg", "exp3", "exp3_1kg", "exp3_2kg",
+    ]
+    .iter()
+    .map(|e| {
+        let (table, units) = data::load(
+            &root().join(format!("models/data/elbow_P2_{e}.csv")),
+            &LoadOptions::default(),
+        )
+        .unwrap();
+        TrialSpec {
+            label: e.to_string(),
+            table,
+            units,
+            experiment: Some(e.to_string()),
+            sets: vec![],
+        }
+    })
+    .collect();
+    let opts = DiagnoseOptions {
+        fit: FitOptions {
+            subject: Some("P2".into()),
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    let text = model_text("elbow.msk");
+    let d = diagnose(
+        &Session::from_text("models/elbow.msk", text.clone()).unwrap(),
+        &specs,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(d.base.params.len(), 7, "{}", d.text());
+    assert_eq!(d.effect, None, "{}", d.text());
+    assert!(d.to_json()["effect"].is_null());
+    assert_eq!(d.augmented, text);
+    assert!(d.after.rmse <= 1.25 * 2e-3, "{}", d.text());
     assert!(!d.exhausted, "{}", d.text());
 }

@@ -348,40 +348,59 @@ fn read_source(p: &Path) -> Result<std::sync::Arc<crate::diag::Source>> {
 
 /// Measured vs simulated and the residual, one pair of panels per trial.
 pub fn plot_fit(path: &Path, pb: &Problem, x: &[f64]) -> Result<()> {
+    plot_fits(path, &[("simulated", pb, x)])
+}
+
+/// Measured vs each labelled fit (`diagnose`: before and after) and each
+/// fit's residual, one pair of panels per trial and column. The problems
+/// share their trials; only their models and estimates differ.
+pub fn plot_fits(path: &Path, fits: &[(&str, &Problem, &[f64])]) -> Result<()> {
+    let Some((_, first, _)) = fits.first() else {
+        return Ok(());
+    };
+    let mut preds = Vec::new();
+    for (_, pb, x) in fits {
+        let per_trial: Vec<Vec<Vec<f64>>> = (0..pb.trials.len())
+            .map(|k| pb.predict(k, x))
+            .collect::<Result<_>>()?;
+        preds.push(per_trial);
+    }
     let mut panels = Vec::new();
-    for (k, t) in pb.trials.iter().enumerate() {
-        let pred = pb.predict(k, x)?;
+    for (k, t) in first.trials.iter().enumerate() {
         for (c, col) in t.columns.iter().enumerate() {
             let pts = |v: &[f64]| t.times.iter().copied().zip(v.iter().copied()).collect();
-            let resid: Vec<f64> = pred[c]
-                .iter()
-                .zip(&col.measured)
-                .map(|(s, m)| s - m)
-                .collect();
+            let unit = crate::units::si_name(col.dim);
+            let mut series = vec![Series {
+                label: "measured".into(),
+                points: pts(&col.measured),
+            }];
+            let mut residuals = Vec::new();
+            for ((label, _, _), pred) in fits.iter().zip(&preds) {
+                let Some(p) = pred.get(k).and_then(|p| p.get(c)) else {
+                    continue;
+                };
+                series.push(Series {
+                    label: (*label).into(),
+                    points: pts(p),
+                });
+                let resid: Vec<f64> = p.iter().zip(&col.measured).map(|(s, m)| s - m).collect();
+                residuals.push(Series {
+                    label: format!("residual {label}"),
+                    points: pts(&resid),
+                });
+            }
             panels.push(Panel {
                 title: format!("{}: {}", t.label, col.data),
                 x_label: "time (s)".into(),
-                y_label: format!("{} ({})", col.data, crate::units::si_name(col.dim)),
-                series: vec![
-                    Series {
-                        label: "measured".into(),
-                        points: pts(&col.measured),
-                    },
-                    Series {
-                        label: "simulated".into(),
-                        points: pts(&pred[c]),
-                    },
-                ],
+                y_label: format!("{} ({unit})", col.data),
+                series,
                 refs: vec![],
             });
             panels.push(Panel {
                 title: format!("{}: residual (simulated - measured)", t.label),
                 x_label: "time (s)".into(),
-                y_label: format!("residual ({})", crate::units::si_name(col.dim)),
-                series: vec![Series {
-                    label: "residual".into(),
-                    points: pts(&resid),
-                }],
+                y_label: format!("residual ({unit})"),
+                series: residuals,
                 refs: vec![(0.0, String::new())],
             });
         }
@@ -504,7 +523,9 @@ pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
             .iter()
             .map(|v| d.fit.param(&v.name).map(|p| p.value).unwrap_or(v.guess))
             .collect();
-        plot_fit(p, &pb, &x)?;
+        // Before: the declared model at its own fit.
+        let pb0 = Problem::new(&session, &specs, &opts.fit)?;
+        plot_fits(p, &[("before", &pb0, &d.base.x), ("after", &pb, &x)])?;
     }
     if a.fit.json {
         super::stdout(&format!("{}\n", d.to_json()))
