@@ -157,6 +157,14 @@ fn demo_writes_the_report() {
     let forces = read(&out.join("plots/exp3_forces.svg"));
     assert!(forces.contains("biceps force (N)") && forces.contains("triceps force (N)"));
     assert!(read(&out.join("ode-P2.txt")).contains("switches"));
+    // The diagnose example: dry friction found, its interval holding the
+    // 0.08 N m it was simulated with, the after-RMSE at the 16-start optimum.
+    assert!(md.contains("Chosen: coulomb_friction."), "{md}");
+    assert!(
+        md.contains("the truth 0.08 N m lies inside the interval"),
+        "{md}"
+    );
+    assert!(md.contains("(within 2 %: the global optimum)"), "{md}");
     // The structural identifiability of the protocol.
     assert!(md.contains("Structural identifiability of the thesis protocol"));
     assert!(md.contains("| `k_m1` | unidentifiable | global |"), "{md}");
