@@ -737,3 +737,51 @@ fn vicon_export_synchronised_averaged_and_fitted() {
     let b = r.param("b_arm").unwrap().value;
     assert!((b - 0.285).abs() < 0.3 * 0.285, "b_arm {b}: {}", r.text());
 }
+
+#[test]
+fn a_fitted_start_that_contradicts_the_first_samples_is_warned_about() {
+    // The pendulum with its release angle estimated: at the true start no
+    // warning; a start 0.05 rad (50 noise SDs of a sample) off the first
+    // samples is named.
+    let text = model_text("pendulum.msk")
+        .replace(
+            "coordinate theta start 0.75 rad",
+            "coordinate theta start th0",
+        )
+        .replace(
+            "experiment release { theta = 0.75 rad  duration 10 s }",
+            "estimate th0 : rad in [-1, 1] guess 0.7\nexperiment release { duration 10 s }",
+        );
+    assert!(text.contains("start th0"), "{text}");
+    let t = simulate(
+        &text,
+        None,
+        Some("release"),
+        &["th0=0.75"],
+        2.0,
+        0.005,
+        &["theta"],
+        &["theta"],
+        1e-3,
+        3,
+    );
+    let src = Session::from_text("start.msk", text).unwrap();
+    let opts = FitOptions::default();
+    let pb = Problem::new(&src, &[spec("release", t, Some("release"), &[])], &opts).unwrap();
+    let at = |th0: f64| -> Vec<String> {
+        let x: Vec<f64> = pb
+            .vars
+            .iter()
+            .map(|v| if v.name == "th0" { th0 } else { v.guess })
+            .collect();
+        let r = pb.residuals(&x).unwrap();
+        pb.start_warnings(&x, &r)
+    };
+    assert!(at(0.75).is_empty(), "{:?}", at(0.75));
+    let w = at(0.80);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("th0") && w[0].contains("contradicts the first") && w[0].contains("level"),
+        "{w:?}"
+    );
+}
