@@ -1,7 +1,11 @@
 """The seven-parameter, six-trial elbow fit (thesis 5.4) as a user would
-write it today with scipy (solve_ivp + Nelder-Mead), timed in the same run
-as `msk fit` on the same data (models/data/elbow_P2_*.csv) and the same
-least-squares objective; prints the times and the ratios.
+write it today with scipy (solve_ivp + Nelder-Mead, and solve_ivp +
+least_squares multi-start until two starts agree, as `msk fit --seeds
+global` does), timed in the same run as `msk fit` on the same data
+(models/data/elbow_P2_*.csv) and the same least-squares objective; also
+`msk fit` of one 2 s trial with the seven parameters, of the six trials
+with one effect added (dry friction), and `msk diagnose` of the six
+trials; prints the times and the ratios.
 
 Usage: python tests/python/bench/fit_scipy.py [path/to/msk]
 """
@@ -14,7 +18,8 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import minimize
+from scipy.optimize import least_squares, minimize
+from scipy.stats import qmc
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 MSK = sys.argv[1] if len(sys.argv) > 1 else os.path.join(ROOT, "target", "release", "msk")
@@ -76,6 +81,40 @@ DATA = {n: load_data(n) for n in TRIALS}
 EVALS = [0]
 
 
+def residuals(p):
+    """Measured minus simulated over the six trials (the least-squares
+    residual vector of `msk fit`)."""
+    EVALS[0] += 1
+    out = []
+    for n in TRIALS:
+        alpha, th0, load = setup(n)
+        t, th = DATA[n]
+        sol = solve_ivp(rhs_factory(p, alpha, load), (0.0, t[-1]), [th0, 0.0], t_eval=t,
+                        rtol=1e-6, atol=1e-8)
+        if not sol.success:
+            return np.full(sum(len(DATA[m][0]) for m in TRIALS), 1e5)
+        out.append(sol.y[0] - th)
+    return np.concatenate(out)
+
+
+def scipy_multistart(max_starts):
+    """least_squares (trf, bounded) from the guesses, then Halton points
+    through the bounds (cubed, as msk spreads ranges from zero), until two
+    starts reach the best cost within 0.1 %."""
+    lo = np.array([b[0] for b in BOUNDS], dtype=float)
+    hi = np.array([b[1] for b in BOUNDS], dtype=float)
+    design = lo + (hi - lo) * qmc.Halton(d=len(BOUNDS), seed=1).random(max_starts) ** 3
+    starts = [np.array(GUESS)] + list(design)
+    costs = []
+    for x0 in starts[:max_starts]:
+        r = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac")
+        costs.append(r.cost)
+        best = min(costs)
+        if sum(c - best <= 1e-3 * best for c in costs) >= 2:
+            break
+    return min(costs), len(costs)
+
+
 def cost(p):
     EVALS[0] += 1
     if any(v < lo or v > hi for v, (lo, hi) in zip(p, BOUNDS)):
@@ -92,21 +131,50 @@ def cost(p):
     return total
 
 
-def run_msk(method):
-    args = [MSK, "fit", os.path.join(ROOT, "models", "elbow.msk"), "--subject", "P2", "--json"]
-    args += ["--data=" + os.path.join(ROOT, "models", "data", f"elbow_P2_{n}.csv") + "@" + n for n in TRIALS]
+def run_msk(method, trials=TRIALS, command="fit", model=None):
+    model = model or os.path.join(ROOT, "models", "elbow.msk")
+    args = [MSK, command, model, "--subject", "P2", "--json"]
+    args += ["--data=" + os.path.join(ROOT, "models", "data", f"elbow_P2_{n}.csv") + "@" + n for n in trials]
     if method == "nm":
         args += ["--method", "nelder-mead"]
     t0 = time.perf_counter()
     out = subprocess.run(args, capture_output=True, text=True, check=True)
     wall = time.perf_counter() - t0
     j = json.loads(out.stdout)
+    if command == "diagnose":
+        return wall, j["effect"], j["after"]["rmse"]
     return wall, j["cost"], j["simulations"], j["rmse"]
+
+
+def with_friction(path):
+    """models/elbow.msk with an estimated dry friction at the elbow."""
+    text = open(os.path.join(ROOT, "models", "elbow.msk")).read()
+    text = text.replace("  damping b_arm\n", "  damping b_arm\n  friction mu_elbow\n", 1)
+    text += "\nestimate mu_elbow : N m in [0, 0.5] guess 0.01\n"
+    with open(path, "w") as fh:
+        fh.write(text)
+    return path
 
 
 def main():
     lm = run_msk("lm")
     nm = run_msk("nm")
+    one = run_msk("lm", trials=["exp3"])
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        eff = run_msk("lm", model=with_friction(os.path.join(d, "elbow_friction.msk")))
+    dia = run_msk("lm", command="diagnose")
+    print(f"msk fit, one 2 s trial (exp3), 7 parameters, global search: {one[0]:.3f} s wall ({one[2]} simulations)")
+    print(f"msk fit, six trials, 7 parameters + dry friction, global search: {eff[0]:.3f} s wall ({eff[2]} simulations, RMSE {eff[3]:.3e} rad)")
+    print(f"msk diagnose, six trials: {dia[0]:.3f} s wall (effect {dia[1]}, after-RMSE {dia[2]:.3e} rad)")
+    max_starts = int(os.environ.get("MAXSTARTS", "4"))
+    EVALS[0] = 0
+    t0 = time.perf_counter()
+    ls_cost, ls_starts = scipy_multistart(max_starts)
+    t_ls = time.perf_counter() - t0
+    print(f"scipy solve_ivp+least_squares multi-start: {t_ls:.3f} s (cost {ls_cost:.6e}, {ls_starts} starts, {EVALS[0]} residual evaluations = {6 * EVALS[0]} simulations)")
+    print(f"ratio scipy least_squares multi-start / msk fit (global search): {t_ls / lm[0]:.1f}")
+    EVALS[0] = 0
     # Nelder-Mead in 7 dimensions needs thousands of evaluations; capped
     # at MAXFEV (default 600) so that the run ends in minutes: the time per
     # evaluation and the cost reached are printed with it.
