@@ -304,6 +304,28 @@ fn noise_free_data_gives_no_effect() {
     assert_eq!(d.augmented, base);
 }
 
+/// The report of a real record names its equivalences and says whether
+/// the library is exhausted.
+fn names_equivalences_and_library(d: &Diagnosis) {
+    let t = d.text();
+    for e in &d.equivalences {
+        assert!(
+            t.contains(&format!("equivalent: {} and {}", e.chosen, e.equivalent)),
+            "{t}"
+        );
+    }
+    if d.effect.is_some() && d.equivalences.is_empty() {
+        assert!(t.contains("equivalent: none"), "{t}");
+    }
+    let status = if d.exhausted {
+        "library: exhausted"
+    } else {
+        "library: not exhausted"
+    };
+    assert!(t.contains(status), "{t}");
+    assert_eq!(d.to_json()["library_exhausted"], d.exhausted);
+}
+
 fn real(p: &str) -> PathBuf {
     root().join("tests/data/real").join(p)
 }
@@ -342,6 +364,7 @@ fn rotary_pendulum_45_deg_has_dry_friction() {
         d.text()
     );
     assert!(d.after.rmse < 0.4 * d.before.rmse, "{}", d.text());
+    names_equivalences_and_library(&d);
     let j = d.to_json();
     assert!(j["parameters"]["mu_pivot"]["value"].as_f64().unwrap() > 0.0);
     assert_eq!(j["before"]["rmse"].as_f64(), Some(d.before.rmse));
@@ -410,6 +433,7 @@ fn pendule_pi_packets_0_to_4_need_offset_and_drag() {
     // What remains is stated: above the encoder's floor, library exhausted.
     assert!(d.after.rmse > d.noise_floor);
     assert!(d.exhausted, "{}", d.text());
+    names_equivalences_and_library(&d);
     assert!(
         d.notes.iter().any(|n| n.contains("quantises")),
         "{:?}",
@@ -495,6 +519,7 @@ fn thesis_pendulum_record_is_diagnosed_with_friction() {
         d.text()
     );
     assert!(d.after.rmse < 0.5 * d.before.rmse, "{}", d.text());
+    names_equivalences_and_library(&d);
 }
 
 #[test]

@@ -83,6 +83,17 @@ impl Diagnosis {
                 e.chosen, e.equivalent, e.reason
             ));
         }
+        if self.equivalences.is_empty() && self.effect.is_some() {
+            s.push_str(
+                "equivalent: none (no other candidate fits as well with evidence as strong)\n",
+            );
+        }
+        let ratio = self.after.rmse / self.noise_floor.max(1e-300);
+        s.push_str(&if self.exhausted {
+            format!("library: exhausted (the residual stays {ratio:.1} times the noise floor and is not white)\n")
+        } else {
+            format!("library: not exhausted (the residual is {ratio:.2} times the noise floor, or white)\n")
+        });
         s.push_str(&format!(
             "global search: {} starts, {} reached the best objective\n",
             self.fit.starts.len(),
