@@ -12,6 +12,7 @@
 pub mod columns;
 pub mod global;
 pub mod lm;
+mod starts;
 pub mod stats;
 
 use crate::compile::Options;
@@ -774,6 +775,7 @@ impl Problem {
         }
         let mut res = self.statistics(&best.x)?;
         res.reproduced = global::reproduced(&starts);
+        res.warnings = self.start_warnings(&res.x, &res.residuals);
         res.starts = starts;
         res.cycles = cycles;
         res.converged = best.converged;
