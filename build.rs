@@ -1,13 +1,12 @@
-//! Embeds a prebuilt FMU runtime (the `msk-fmu` cdylib) in the library when
-//! one is named at build time, so `msk build` needs neither cargo nor this
-//! source tree at run time.
-//!
-//! - `MSK_EMBED_FMU_RUNTIME=/path/libmsk_fmu.so`: embed that file (the wheel
-//!   build uses this with a runtime linked against an old glibc).
-//! - feature `embed-fmu-runtime` without the variable: build the runtime
-//!   from this source tree with a nested cargo into `OUT_DIR` (what
-//!   `cargo install --path . --profile dist --features embed-fmu-runtime` does). The
-//!   runtime depends on this crate, so it cannot be a normal dependency.
+//! Embeds the FMU runtime (the `msk-fmu` cdylib) in the library with the
+//! feature `embed-fmu-runtime`, so that `msk build` needs neither cargo nor
+//! this source tree at run time: `cargo install --path . --profile dist
+//! --features embed-fmu-runtime` builds the runtime from this tree with a
+//! nested cargo into `OUT_DIR` (the runtime depends on this crate, so it
+//! cannot be a normal dependency). With `MSK_EMBED_FMU_RUNTIME=FILE` as
+//! well, that prebuilt runtime is embedded instead of building one (CI
+//! reuses the wheel's). The Python extension embeds its runtime itself
+//! (python/build.rs), so that the wheel's library is built only once.
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -15,26 +14,24 @@ const FILE: &str = "libmsk_fmu.so";
 
 fn main() {
     println!("cargo::rustc-check-cfg=cfg(msk_embedded_runtime)");
-    println!("cargo::rerun-if-env-changed=MSK_EMBED_FMU_RUNTIME");
     println!("cargo::rerun-if-changed=build.rs");
+    if std::env::var_os("CARGO_FEATURE_EMBED_FMU_RUNTIME").is_none() {
+        return;
+    }
+    println!("cargo::rerun-if-env-changed=MSK_EMBED_FMU_RUNTIME");
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     let runtime = match std::env::var_os("MSK_EMBED_FMU_RUNTIME") {
         Some(p) => {
             let p = PathBuf::from(p);
             println!("cargo::rerun-if-changed={}", p.display());
-            Some(p)
+            p
         }
-        None if std::env::var_os("CARGO_FEATURE_EMBED_FMU_RUNTIME").is_some() => {
-            Some(build_runtime(&out))
-        }
-        None => None,
+        None => build_runtime(&out),
     };
-    if let Some(p) = runtime {
-        if let Err(e) = std::fs::copy(&p, out.join(FILE)) {
-            panic!("cannot embed the FMU runtime {}: {e}", p.display());
-        }
-        println!("cargo::rustc-cfg=msk_embedded_runtime");
+    if let Err(e) = std::fs::copy(&runtime, out.join(FILE)) {
+        panic!("cannot embed the FMU runtime {}: {e}", runtime.display());
     }
+    println!("cargo::rustc-cfg=msk_embedded_runtime");
 }
 
 /// Builds `msk-fmu` (release, stripped by the workspace profile) into
@@ -47,7 +44,7 @@ fn build_runtime(out: &Path) -> PathBuf {
     let manifest = root.join("fmu/Cargo.toml");
     if !manifest.is_file() {
         panic!(
-            "feature embed-fmu-runtime: {} is missing; build from the source repository or set MSK_EMBED_FMU_RUNTIME",
+            "feature embed-fmu-runtime: {} is missing; build from the source repository",
             manifest.display()
         );
     }

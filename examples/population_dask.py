@@ -51,7 +51,7 @@ def simulate_trials(model: msk.Model, truth: Dict[str, float]) -> List[Tuple[str
     out = []
     for exp in TRIALS:
         sim = model.simulate(experiment=exp, t_end=2, dt=0.005, set=truth, outputs=["theta"])
-        rows = "".join(f"{t!r},{th!r}\n" for t, th in zip(sim.t, sim["theta"]))
+        rows = "".join(f"{float(t)!r},{float(th)!r}\n" for t, th in zip(sim.t, sim["theta"]))
         out.append((exp, "time [s],theta [rad]\n" + rows))
     return out
 

@@ -117,8 +117,8 @@ class Model:
     def _subject(self) -> List[str]:
         return ["--subject", self.subject] if self.subject else []
 
-    def _run(self, args: List[str]) -> str:
-        return _msk.run(args, self._model())
+    def _run(self, args: List[str], progress: Optional[_progress.Receiver] = None) -> str:
+        return _msk.run(args, self._model(), progress)
 
     # -- the commands -----------------------------------------------------
 
@@ -184,8 +184,12 @@ class Model:
         args += _opt("--seed", seed) + ["--json"]
         return IdentResult.from_json(self._run(args))
 
-    def _fit_args(self, data, trials, experiment, set, estimate, per_trial, window,
-                  objective, method, seeds, sync, rtol, plot) -> List[str]:
+    def _fit_args(self, data: Optional[Sequence[Trial]], trials: Optional[PathLike],
+                  experiment: Optional[str], set: Optional[Mapping[str, Value]],
+                  estimate: Optional[Sequence[str]], per_trial: Optional[Sequence[str]],
+                  window: Optional[str], objective: Optional[str], method: Optional[str],
+                  seeds: Optional[Union[str, int]], sync: bool, rtol: Optional[float],
+                  plot: Optional[PathLike]) -> List[str]:
         args = [self.name, *self._subject(), *_data(data), *_opt("--trials", trials)]
         args += _opt("--experiment", experiment) + _sets(set) + _names("--estimate", estimate)
         args += _names("--per-trial", per_trial) + _opt("--window", window)
@@ -213,11 +217,12 @@ class Model:
     ) -> FitResult:
         """``msk fit --json``: fits the estimated parameters to measured
         trials. ``data`` lists files or ``(file, experiment)`` pairs; the
-        other arguments are the command's options. Shows the elapsed time on
-        stderr in a terminal or notebook unless ``quiet``."""
+        other arguments are the command's options. Shows the fit's progress
+        (cost, simulations run) on stderr in a terminal or notebook unless
+        ``quiet``."""
         args = ["fit", *self._fit_args(data, trials, experiment, set, estimate, per_trial,
                                        window, objective, method, seeds, sync, rtol, plot)]
-        return FitResult.from_json(_progress.run("fit", lambda: self._run(args), quiet))
+        return FitResult.from_json(_progress.run("fit", lambda p: self._run(args, p), quiet))
 
     def diagnose(
         self,
@@ -244,7 +249,7 @@ class Model:
         args = ["diagnose", *self._fit_args(data, trials, experiment, set, estimate, per_trial,
                                             window, objective, method, seeds, sync, rtol, plot)]
         args += _opt("-o", out) + _opt("--max-effects", max_effects)
-        result = json.loads(_progress.run("diagnose", lambda: self._run(args), quiet))
+        result = json.loads(_progress.run("diagnose", lambda p: self._run(args, p), quiet))
         if out is not None:
             with open(out, encoding="utf-8") as f:
                 result["augmented"] = f.read()

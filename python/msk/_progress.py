@@ -1,16 +1,15 @@
-"""Progress for long calls: an elapsed-time indicator on stderr while the
-compiled code runs (with the GIL released) in a worker thread."""
+"""Progress of long calls (``fit``, ``diagnose``): the library's own
+progress updates (cost so far, simulations run) drawn by tqdm on stderr,
+which renders in a terminal and in a Jupyter notebook alike."""
 
 from __future__ import annotations
 
 import sys
-import threading
-from typing import Callable, TypeVar
+from typing import Any, Callable, Optional, TypeVar
 
 T = TypeVar("T")
-
-#: Seconds between updates of the indicator.
-TICK = 0.1
+#: What the compiled code calls with each update: (kind, value).
+Receiver = Callable[[str, Any], None]
 
 
 def interactive() -> bool:
@@ -21,33 +20,27 @@ def interactive() -> bool:
     return bool(isatty and isatty())
 
 
-def run(label: str, work: Callable[[], T], quiet: bool) -> T:
-    """Runs ``work()``; unless ``quiet``, shows ``label`` and the elapsed
-    time on stderr until it returns (tqdm renders it in both a terminal and
-    a notebook)."""
+def run(label: str, work: Callable[[Optional[Receiver]], T], quiet: bool) -> T:
+    """Runs ``work(receiver)``; unless ``quiet`` or stderr is neither a
+    terminal nor a notebook, the receiver draws ``msk LABEL`` with the
+    updates the computation sends (its message and count)."""
     if quiet or not interactive():
-        return work()
+        return work(None)
     from tqdm import tqdm
 
-    box: dict = {}
-
-    def target() -> None:
-        try:
-            box["value"] = work()
-        except BaseException as e:  # re-raised in the caller's thread
-            box["error"] = e
-
-    worker = threading.Thread(target=target, daemon=True)
     bar = tqdm(total=None, desc=f"msk {label}", file=sys.stderr, leave=False,
-               bar_format="{desc}: {elapsed}")
-    worker.start()
-    try:
-        while worker.is_alive():
-            worker.join(TICK)
+               bar_format="{desc} [{elapsed}]")
+
+    def receive(kind: str, value: Any) -> None:
+        if kind == "message":
+            bar.set_description_str(f"msk {value}", refresh=False)
             bar.update(0)
-            bar.refresh()
+        elif kind == "position":
+            bar.update(max(int(value) - bar.n, 0))
+        elif kind == "inc":
+            bar.update(int(value))
+
+    try:
+        return work(receive)
     finally:
         bar.close()
-    if "error" in box:
-        raise box["error"]
-    return box["value"]

@@ -5,9 +5,16 @@ convention."""
 from __future__ import annotations
 
 import json
-from typing import Any, Dict, Iterator, List, Optional
+from typing import TYPE_CHECKING, Any, Dict, Iterator, KeysView, List, Optional, Type, TypeVar
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    import pandas
+
+
+R = TypeVar("R", bound="Result")
 
 
 class Result:
@@ -18,17 +25,19 @@ class Result:
     ``json.loads`` of the command's output.
     """
 
+    _data: Dict[str, Any]
+
     def __init__(self, data: Dict[str, Any]):
         object.__setattr__(self, "_data", data)
 
     @classmethod
-    def from_json(cls, text: str) -> "Result":
+    def from_json(cls: Type[R], text: str) -> R:
         return cls(json.loads(text))
 
     def to_dict(self) -> Dict[str, Any]:
         return self._data
 
-    def keys(self):
+    def keys(self) -> KeysView[str]:
         return self._data.keys()
 
     def __getitem__(self, key: str) -> Any:
@@ -65,13 +74,28 @@ class CheckResult(Result):
     ``states``, ``params``, ``outputs``, ``inputs``, ``switches``,
     ``warnings``)."""
 
+    summary: str
+    model: str
+    subjects: List[str]
+    experiments: List[str]
+    states: List[str]
+    params: List[str]
+    outputs: List[str]
+    inputs: int
+    switches: int
+    warnings: List[str]
+
 
 class OdeResult(Result):
     """``msk ode --json``: the compiled IR; ``text`` is ``msk ode``'s listing."""
 
+    text: str
+
 
 class IdentResult(Result):
     """``msk ident --json``."""
+
+    parameters: Dict[str, Dict[str, Any]]
 
     @property
     def verdicts(self) -> Dict[str, str]:
@@ -79,12 +103,12 @@ class IdentResult(Result):
         return {k: v["verdict"] for k, v in self._data["parameters"].items()}
 
 
-def _params_frame(params: Dict[str, Dict[str, Any]]):
+def _params_frame(params: Dict[str, Dict[str, Any]]) -> "pandas.DataFrame":
     import pandas as pd
 
-    rows = []
+    rows: List[Dict[str, Any]] = []
     for name, p in params.items():
-        row = {"parameter": name}
+        row: Dict[str, Any] = {"parameter": name}
         for k, v in p.items():
             if k == "ci95" and isinstance(v, list) and len(v) == 2:
                 row["ci95_lo"], row["ci95_hi"] = v
@@ -98,12 +122,16 @@ class FitResult(Result):
     """``msk fit --json``: ``parameters`` (value, ci95, ...), ``rmse``,
     ``mae`` and the rest of the command's fields."""
 
+    parameters: Dict[str, Dict[str, Any]]
+    rmse: float
+    mae: float
+
     @property
     def values(self) -> Dict[str, float]:
         """Parameter name -> fitted value (SI; radians for angles)."""
         return {k: v["value"] for k, v in self._data["parameters"].items()}
 
-    def parameters_frame(self):
+    def parameters_frame(self) -> "pandas.DataFrame":
         """The parameters as a pandas DataFrame (one row each; needs pandas)."""
         return _params_frame(self._data["parameters"])
 
@@ -113,17 +141,31 @@ class DiagnoseResult(Result):
     ``before``, ``after``, ``candidates``; ``augmented`` is the augmented
     model's text when an output file was asked for."""
 
+    effect: Optional[str]
+    effects: List[str]
+    parameters: Dict[str, Dict[str, Any]]
+    before: Dict[str, float]
+    after: Dict[str, float]
+    candidates: List[Dict[str, Any]]
+
     @property
     def values(self) -> Dict[str, float]:
         return {k: v["value"] for k, v in self._data["parameters"].items()}
 
-    def parameters_frame(self):
+    def parameters_frame(self) -> "pandas.DataFrame":
         return _params_frame(self._data["parameters"])
 
 
 class FmuResult(Result):
     """``msk build``: ``path``, ``guid``, ``model_identifier``,
     ``n_variables``, ``bytes`` (the archive's size), ``warnings``."""
+
+    path: str
+    guid: str
+    model_identifier: str
+    n_variables: int
+    bytes: int
+    warnings: List[str]
 
 
 class Simulation:
@@ -136,13 +178,14 @@ class Simulation:
         warnings: what the command prints as ``warning:`` lines.
     """
 
-    def __init__(self, names: List[str], t: np.ndarray, values: np.ndarray, warnings: List[str]):
+    def __init__(self, names: List[str], t: npt.NDArray[np.float64], values: npt.NDArray[np.float64],
+                 warnings: List[str]):
         self.names = list(names)
         self.t = t
         self.values = values
         self.warnings = list(warnings)
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def __getitem__(self, name: str) -> npt.NDArray[np.float64]:
         """One output column: ``sim["theta"]``; ``sim["time"]`` is ``t``."""
         if name == "time":
             return self.t
@@ -154,7 +197,7 @@ class Simulation:
     def __len__(self) -> int:
         return len(self.t)
 
-    def to_pandas(self):
+    def to_pandas(self) -> "pandas.DataFrame":
         """A DataFrame indexed by ``time`` with one column per output (needs pandas)."""
         import pandas as pd
 

@@ -7,6 +7,7 @@
 use msk::cli::{self, Command, inproc};
 use msk::diag::Error;
 use msk::fmi::package;
+use msk::progress::{Progress, Update};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -38,12 +39,39 @@ fn to_py(py: Python<'_>, e: &Error) -> PyErr {
     }
 }
 
+/// A fit's progress as calls of the Python callable `f(kind, value)`:
+/// ("message", str), ("position", int), ("inc", int), ("finished", None).
+/// An exception in `f` is printed and otherwise ignored: drawing progress
+/// must not end the computation.
+fn progress_to(f: Py<PyAny>) -> Progress {
+    Progress::new(move |u| {
+        Python::attach(|py| {
+            let called = match u {
+                Update::Message(m) => f.call1(py, ("message", m)),
+                Update::Position(n) => f.call1(py, ("position", n)),
+                Update::Inc(n) => f.call1(py, ("inc", n)),
+                Update::Finished => f.call1(py, ("finished", py.None())),
+            };
+            if let Err(e) = called {
+                e.print(py);
+            }
+        })
+    })
+}
+
 /// Runs `msk ARGS...` and returns its standard output (the `--json` text
-/// for the commands that have it). The GIL is released meanwhile.
+/// for the commands that have it). The GIL is released meanwhile; a
+/// `progress` callable receives the progress of `fit` and `diagnose`.
 #[pyfunction]
-#[pyo3(signature = (args, model=None))]
-fn run(py: Python<'_>, args: Vec<String>, model: ModelText) -> PyResult<String> {
-    py.detach(|| inproc::run_captured(&args, model_arg(model)))
+#[pyo3(signature = (args, model=None, progress=None))]
+fn run(
+    py: Python<'_>,
+    args: Vec<String>,
+    model: ModelText,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<String> {
+    let progress = progress.map(progress_to);
+    py.detach(|| inproc::run_captured(&args, model_arg(model), progress))
         .map_err(|e| to_py(py, &e))
 }
 
@@ -170,6 +198,9 @@ fn main(py: Python<'_>, argv: Vec<String>) -> i32 {
 
 #[pymodule]
 fn _msk(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The runtime of the wheel, linked for its glibc floor (python/build.rs).
+    #[cfg(msk_wheel_runtime)]
+    package::provide_runtime(include_bytes!(concat!(env!("OUT_DIR"), "/libmsk_fmu.so")));
     m.add("__version__", msk::VERSION)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;

@@ -167,15 +167,22 @@ def test_a_model_is_its_text():
 def test_progress_only_when_interactive_and_not_quiet(monkeypatch, capfd):
     m = msk.load("models/elbow.msk", subject="P2")
     kw = dict(data=FIT_DATA[:1], estimate=["k_m1"])
-    m.fit(quiet=True, **kw)
+    quiet = m.fit(quiet=True, **kw)
     assert capfd.readouterr().err == ""
     from msk import _progress
 
     monkeypatch.setattr(_progress, "interactive", lambda: True)
     m.fit(quiet=True, **kw)
     assert capfd.readouterr().err == ""
-    m.fit(quiet=False, **kw)
-    assert "msk fit" in capfd.readouterr().err
+    shown = m.fit(quiet=False, **kw)
+    err = capfd.readouterr().err
+    # The library's own updates: the cost so far and the simulations run.
+    assert "msk fit: cost" in err and "simulations" in err, err
+    assert untimed(shown.to_dict()) == untimed(quiet.to_dict())
+    m.diagnose(data=[(DATA / "elbow_P2_exp3_dry_friction.csv", "exp3")], estimate=["k_m1"],
+               max_effects=1, quiet=False)
+    err = capfd.readouterr().err
+    assert "msk diagnose: stage 1:" in err and "candidates" in err, err
 
 
 def test_the_wheels_msk_command(tmp_path):

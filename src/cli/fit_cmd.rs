@@ -319,7 +319,7 @@ pub fn fit_options(a: &FitArgs) -> Result<FitOptions> {
         objective,
         optimizer,
         seeds,
-        progress: show_progress(a).then(|| super::spinner(false)),
+        progress: progress_display(a, false),
         max_iter: 100,
     })
 }
@@ -337,6 +337,12 @@ fn check_svg(p: &Path) -> Result<()> {
 }
 
 /// Progress only on a terminal's stderr, and never next to JSON output.
+/// Where progress goes: to the receiver of the program running the command
+/// (inproc), else to a spinner on a terminal's stderr.
+fn progress_display(a: &FitArgs, ticking: bool) -> Option<crate::progress::Progress> {
+    super::inproc::progress().or_else(|| show_progress(a).then(|| super::spinner(ticking)))
+}
+
 fn show_progress(a: &FitArgs) -> bool {
     use std::io::IsTerminal;
     !a.json && std::io::stderr().is_terminal()
@@ -472,7 +478,7 @@ pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
     let mut fo = fit_options(&a.fit)?;
     // One indicator for the whole diagnosis rather than one per refit.
     fo.progress = None;
-    let progress = show_progress(&a.fit).then(|| super::spinner(true));
+    let progress = progress_display(&a.fit, true);
     let opts = DiagnoseOptions {
         fit: fo,
         max_effects: a.max_effects,

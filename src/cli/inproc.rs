@@ -1,10 +1,13 @@
 //! Running `msk` commands inside another program (the Python API): the
 //! command's standard output is captured instead of printed, and the model
 //! file may be given as text (a model shipped to a worker that lacks the
-//! file), so results and errors are exactly those of the command line.
+//! file), so results and errors are exactly those of the command line. The
+//! caller may also receive the progress of long commands (`fit`,
+//! `diagnose`) to draw it its own way.
 
 use super::Cli;
 use crate::diag::{Error, Result, Source};
+use crate::progress::Progress;
 use clap::Parser;
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -15,6 +18,8 @@ thread_local! {
     static CAPTURED: RefCell<Option<String>> = const { RefCell::new(None) };
     /// The model text to use for this path instead of reading the file.
     static MODEL: RefCell<Option<(PathBuf, String)>> = const { RefCell::new(None) };
+    /// Where the running command's progress goes instead of a spinner.
+    static PROGRESS: RefCell<Option<Progress>> = const { RefCell::new(None) };
 }
 
 /// Restores the thread's state when the command returns or unwinds.
@@ -24,15 +29,22 @@ impl Drop for Reset {
     fn drop(&mut self) {
         CAPTURED.with(|c| c.borrow_mut().take());
         MODEL.with(|m| m.borrow_mut().take());
+        PROGRESS.with(|p| p.borrow_mut().take());
     }
 }
 
 /// Runs `msk ARGS...` (without the program name) and returns what it wrote
 /// to standard output. `model` gives the text of the model file named in
-/// the arguments; without it the file is read.
-pub fn run_captured(args: &[String], model: Option<(PathBuf, String)>) -> Result<String> {
+/// the arguments; without it the file is read. `progress` receives the
+/// progress of a `fit` or `diagnose` (whatever stderr is).
+pub fn run_captured(
+    args: &[String],
+    model: Option<(PathBuf, String)>,
+    progress: Option<Progress>,
+) -> Result<String> {
     let cli = parse(args)?;
     with_model(model, || {
+        PROGRESS.with(|p| *p.borrow_mut() = progress);
         CAPTURED.with(|c| *c.borrow_mut() = Some(String::new()));
         super::run(cli)?;
         Ok(CAPTURED.with(|c| c.borrow_mut().take()).unwrap_or_default())
@@ -77,6 +89,11 @@ where
     }
 }
 
+/// The progress receiver `run_captured` was given, if any.
+pub(super) fn progress() -> Option<Progress> {
+    PROGRESS.with(|p| p.borrow().clone())
+}
+
 /// Appends to the captured output; false when output is not captured.
 pub(super) fn capture(text: &str) -> bool {
     CAPTURED.with(|c| match c.borrow_mut().as_mut() {
@@ -103,4 +120,45 @@ pub fn read_model(path: &Path) -> Result<Arc<Source>> {
             .map_err(|e| Error::msg(format!("{}: cannot read: {e}", path.display())))?,
     };
     Ok(Source::new(path.display().to_string(), text))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::{Arc, Mutex};
+
+    fn repo(path: &str) -> String {
+        format!("{}/{path}", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    #[test]
+    fn a_fit_reports_its_progress_to_the_receiver_and_prints_nothing_else() {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let log = seen.clone();
+        let p = Progress::new(move |u| log.lock().unwrap().push(format!("{u:?}")));
+        let args: Vec<String> = [
+            "fit",
+            &repo("models/elbow.msk"),
+            "--subject",
+            "P2",
+            "--estimate",
+            "k_m1",
+            "--data",
+            &format!("{}@exp2", repo("models/data/elbow_P2_exp2.csv")),
+            "--json",
+        ]
+        .map(String::from)
+        .to_vec();
+        let out = run_captured(&args, None, Some(p)).unwrap();
+        let fit: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert!(fit["parameters"]["k_m1"]["value"].as_f64().unwrap() > 0.0);
+        let seen = seen.lock().unwrap();
+        assert!(
+            seen.iter().any(|u| u.contains("simulations")),
+            "no progress message in {seen:?}"
+        );
+        assert_eq!(seen.last().map(String::as_str), Some("Finished"));
+        // The receiver is the command's only: the next command has none.
+        assert!(progress().is_none());
+    }
 }

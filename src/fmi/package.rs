@@ -28,6 +28,16 @@ pub struct Built {
     pub bytes: u64,
 }
 
+/// A runtime handed over by the program the library is linked into (the
+/// Python extension carries the runtime it was built with; python/build.rs).
+static PROVIDED: std::sync::OnceLock<&'static [u8]> = std::sync::OnceLock::new();
+
+/// Makes `bytes` the runtime `load_runtime` returns (unless
+/// `$MSK_FMU_RUNTIME` names another); the first call wins.
+pub fn provide_runtime(bytes: &'static [u8]) {
+    let _ = PROVIDED.set(bytes);
+}
+
 /// The runtime library embedded at build time (see build.rs), if any.
 #[cfg(msk_embedded_runtime)]
 const EMBEDDED: Option<&[u8]> = Some(include_bytes!(concat!(env!("OUT_DIR"), "/libmsk_fmu.so")));
@@ -83,8 +93,8 @@ fn beside_executable() -> Vec<PathBuf> {
     candidates
 }
 
-/// The runtime library's bytes: `$MSK_FMU_RUNTIME`, else the one embedded
-/// in this build, else a file next to the executable, else (an executable
+/// The runtime library's bytes: `$MSK_FMU_RUNTIME`, else the one provided
+/// by the embedding program, else the one embedded in this build, else a file next to the executable, else (an executable
 /// in a source checkout's `target/<profile>/`, as `cargo run` makes) one
 /// built there with cargo. Not for use inside `cargo test` (cargo's lock).
 pub fn load_runtime() -> Result<Cow<'static, [u8]>> {
@@ -99,7 +109,7 @@ pub fn load_runtime() -> Result<Cow<'static, [u8]>> {
     if std::env::var_os("MSK_FMU_RUNTIME").is_some() {
         return read(&find_runtime()?);
     }
-    if let Some(bytes) = EMBEDDED {
+    if let Some(bytes) = PROVIDED.get().copied().or(EMBEDDED) {
         return Ok(Cow::Borrowed(bytes));
     }
     match find_runtime() {
