@@ -16,6 +16,8 @@
 mod exact;
 pub mod field;
 pub mod groebner;
+#[cfg(test)]
+mod linear;
 pub mod linearise;
 pub mod poly;
 pub mod practical;
@@ -29,8 +31,8 @@ use crate::compile::session::Session;
 use crate::diag::{Error, Result};
 use crate::ir::{Role, StateKind};
 use crate::units::Dim;
-use linearise::{LinOptions, Linear, OpKind, Operating, Symbols};
-use poly::{Names, RatFunc, parse_ratfunc};
+use linearise::{LinOptions, Linear, Operating, Symbols};
+use poly::{Names, RatFunc};
 use std::path::Path;
 use std::sync::Arc;
 use tf::Tf;
@@ -213,8 +215,44 @@ fn rest_value_is_valid(
 
 /// Analyses the session's model (each experiment's variant compiled once).
 pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
-    let source = session.source();
     let first = compile_one(session, opts, opts.experiments.first().map(String::as_str))?;
+    let experiments = experiment_list(&first, opts, &session.source().name)?;
+    // The session compiles each variant once: asking again is a lookup.
+    let compiled = experiments
+        .iter()
+        .map(|e| compile_one(session, opts, e.as_deref()))
+        .collect::<Result<Vec<_>>>()?;
+    let m0 = &compiled[0].model;
+    let params = unknowns(m0, opts, &session.source().name)?;
+    let syms = Symbols {
+        names: params.iter().map(|p| p.name.clone()).collect(),
+        lower: params.iter().map(|p| p.lower).collect(),
+        upper: params.iter().map(|p| p.upper).collect(),
+        nominal: params.iter().map(|p| p.nominal).collect(),
+    };
+    let lin_opts = LinOptions {
+        outputs: opts.outputs.clone(),
+        rest: rest_values(m0, &opts.rest)?,
+    };
+    let mut exps = Vec::new();
+    for (c, e) in compiled.iter().zip(&experiments) {
+        let name = e.clone().unwrap_or_else(|| c.model.name.clone());
+        exps.extend(linearised_entries(&c.model, &name, &syms, &lin_opts)?);
+    }
+    finish(
+        m0.name.clone(),
+        m0.title.clone(),
+        m0.subject.clone(),
+        params,
+        syms,
+        exps,
+        opts.seed,
+    )
+}
+
+/// The experiments to analyse: those asked for (each once, each in the
+/// model), else every experiment of the model, else the model alone.
+fn experiment_list(first: &Compiled, opts: &Options, source: &str) -> Result<Vec<Option<String>>> {
     let experiments: Vec<Option<String>> = if !opts.experiments.is_empty() {
         opts.experiments.iter().cloned().map(Some).collect()
     } else if first.experiments.is_empty() {
@@ -233,22 +271,16 @@ pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
     for e in experiments.iter().flatten() {
         if !first.experiments.contains(e) {
             return Err(Error::msg(format!(
-                "ident: no experiment `{e}` in {} (experiments: {})",
-                source.name,
+                "ident: no experiment `{e}` in {source} (experiments: {})",
                 first.experiments.join(", ")
             )));
         }
     }
-    let mut compiled = Vec::with_capacity(experiments.len());
-    for e in &experiments {
-        if e.as_deref() == opts.experiments.first().map(String::as_str) && compiled.is_empty() {
-            compiled.push(first.clone());
-        } else {
-            compiled.push(compile_one(session, opts, e.as_deref())?);
-        }
-    }
-    // The symbols: estimated parameters (and those asked to be), by name.
-    let m0 = &compiled[0].model;
+    Ok(experiments)
+}
+
+/// The symbols: estimated parameters and the known ones asked to be.
+fn unknowns(m0: &crate::ir::Model, opts: &Options, source: &str) -> Result<Vec<ParamInfo>> {
     for name in &opts.estimate {
         if m0.param_index(name).is_none() {
             let known: Vec<&str> = m0
@@ -263,115 +295,103 @@ pub fn analyse(session: &Session, opts: &Options) -> Result<Report> {
             )));
         }
     }
-    let mut params: Vec<ParamInfo> = Vec::new();
-    for p in &m0.params {
-        let asked = opts.estimate.contains(&p.name);
-        match &p.role {
-            Role::Estimated { lower, upper, .. } => params.push(ParamInfo {
-                name: p.name.clone(),
-                unit: p.unit.text.clone(),
-                scale: p.unit.scale,
-                lower: *lower,
-                upper: *upper,
-                nominal: p.value,
-                made_unknown: false,
-            }),
-            Role::Known if asked => params.push(ParamInfo {
-                name: p.name.clone(),
-                unit: p.unit.text.clone(),
-                scale: p.unit.scale,
-                lower: f64::NEG_INFINITY,
-                upper: f64::INFINITY,
-                nominal: p.value,
-                made_unknown: true,
-            }),
-            Role::Known => {}
-        }
-    }
+    let info = |p: &crate::ir::Param, lower: f64, upper: f64, made_unknown: bool| ParamInfo {
+        name: p.name.clone(),
+        unit: p.unit.text.clone(),
+        scale: p.unit.scale,
+        lower,
+        upper,
+        nominal: p.value,
+        made_unknown,
+    };
+    let params: Vec<ParamInfo> = m0
+        .params
+        .iter()
+        .filter_map(|p| match &p.role {
+            Role::Estimated { lower, upper, .. } => Some(info(p, *lower, *upper, false)),
+            Role::Known if opts.estimate.contains(&p.name) => {
+                Some(info(p, f64::NEG_INFINITY, f64::INFINITY, true))
+            }
+            Role::Known => None,
+        })
+        .collect();
     if params.is_empty() {
         return Err(Error::msg(format!(
-            "ident: {} has no parameter to estimate: declare one with `estimate NAME ...` or name known ones with --estimate",
-            source.name
+            "ident: {source} has no parameter to estimate: declare one with `estimate NAME ...` or name known ones with --estimate"
         )));
     }
-    let syms = Symbols {
-        names: params.iter().map(|p| p.name.clone()).collect(),
-        lower: params.iter().map(|p| p.lower).collect(),
-        upper: params.iter().map(|p| p.upper).collect(),
-        nominal: params.iter().map(|p| p.nominal).collect(),
-    };
-    let mut rest: Vec<(String, f64)> = Vec::new();
-    for r in &opts.rest {
-        let (name, value) = crate::syntax::split_assignment(r).ok_or_else(|| {
-            Error::msg(format!(
-                "ident: --rest {r}: expected NAME=VALUE with a unit (theta=126deg)"
-            ))
-        })?;
-        let (v, unit) = crate::syntax::parse_quantity(value)
-            .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-        rest_value_is_valid(m0, name, v, unit.as_ref())
-            .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-        rest.push((name.to_string(), v));
-    }
-    let lin_opts = LinOptions {
-        outputs: opts.outputs.clone(),
-        rest,
-    };
-    let mut exps = Vec::new();
-    for (c, e) in compiled.iter().zip(&experiments) {
-        let m = &c.model;
-        let sym_of_param: Vec<Option<usize>> = m
-            .params
-            .iter()
-            .map(|p| syms.names.iter().position(|n| *n == p.name))
-            .collect();
-        let name = e.clone().unwrap_or_else(|| m.name.clone());
-        let (op, lins) = linearise::linearise(m, &syms, &sym_of_param, &lin_opts)
-            .map_err(|x| err(format!("{name}: {x}")))?;
-        let state_units: Vec<(f64, String)> = m
-            .states
-            .iter()
-            .map(|s| {
-                if s.unit.dim == Dim::ANGLE {
-                    (180.0 / std::f64::consts::PI, "deg".to_string())
-                } else if s.unit.dim == Dim::ANGULAR_VELOCITY {
-                    (180.0 / std::f64::consts::PI, "deg/s".to_string())
-                } else {
-                    (1.0, s.unit.text.clone())
-                }
-            })
-            .collect();
-        // One entry per side of a switching surface the experiment visits;
-        // the static balance and readings belong to the first.
-        for (k, lin) in lins.into_iter().enumerate() {
+    Ok(params)
+}
+
+/// The `--rest NAME=VALUE` states, in SI units, each checked.
+fn rest_values(m0: &crate::ir::Model, rest: &[String]) -> Result<Vec<(String, f64)>> {
+    rest.iter()
+        .map(|r| {
+            let (name, value) = crate::syntax::split_assignment(r).ok_or_else(|| {
+                Error::msg(format!(
+                    "ident: --rest {r}: expected NAME=VALUE with a unit (theta=126deg)"
+                ))
+            })?;
+            let (v, unit) = crate::syntax::parse_quantity(value)
+                .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
+            rest_value_is_valid(m0, name, v, unit.as_ref())
+                .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
+            Ok((name.to_string(), v))
+        })
+        .collect()
+}
+
+/// One experiment linearised: an entry per side of a switching surface
+/// it visits, the static balance and readings with the first.
+fn linearised_entries(
+    m: &crate::ir::Model,
+    name: &str,
+    syms: &Symbols,
+    lin_opts: &LinOptions,
+) -> Result<Vec<Experiment>> {
+    let sym_of_param: Vec<Option<usize>> = m
+        .params
+        .iter()
+        .map(|p| syms.names.iter().position(|n| *n == p.name))
+        .collect();
+    let (op, lins) = linearise::linearise(m, syms, &sym_of_param, lin_opts)
+        .map_err(|x| err(format!("{name}: {x}")))?;
+    let state_units: Vec<(f64, String)> = m
+        .states
+        .iter()
+        .map(|s| {
+            if s.unit.dim == Dim::ANGLE {
+                (180.0 / std::f64::consts::PI, "deg".to_string())
+            } else if s.unit.dim == Dim::ANGULAR_VELOCITY {
+                (180.0 / std::f64::consts::PI, "deg/s".to_string())
+            } else {
+                (1.0, s.unit.text.clone())
+            }
+        })
+        .collect();
+    Ok(lins
+        .into_iter()
+        .enumerate()
+        .map(|(k, lin)| {
             let mut op = op.clone();
             if k > 0 {
                 op.static_eqs.clear();
                 op.static_readings.clear();
             }
             let tfs = tf::transfer_functions(&lin, syms.nv(), syms.s());
-            exps.push(Experiment {
+            Experiment {
                 name: match &lin.side {
                     Some(side) => format!("{name} [{side}]"),
-                    None => name.clone(),
+                    None => name.to_string(),
                 },
                 op,
                 lin,
                 tfs,
                 state_units: state_units.clone(),
                 notes: Vec::new(),
-            });
-        }
-    }
-    finish(
-        m0.name.clone(),
-        m0.title.clone(),
-        m0.subject.clone(),
-        params,
-        syms,
-        exps,
-        opts.seed,
-    )
+            }
+        })
+        .collect())
 }
 
 fn coefficient_rows(e: &Experiment, multi: bool) -> Vec<(String, RatFunc)> {
@@ -513,114 +533,4 @@ fn finish(
         notes,
         practical: None,
     })
-}
-
-/// A linear state-space model written by hand: entries are rational
-/// expressions in the parameters (`-k_p/m`, `p2*p3`), analysed by the same
-/// engine as a compiled model.
-#[derive(Clone, Debug, Default)]
-pub struct LinearSystem {
-    pub name: String,
-    /// (name, lower bound, upper bound).
-    pub params: Vec<(String, f64, f64)>,
-    pub states: Vec<String>,
-    pub inputs: Vec<String>,
-    pub outputs: Vec<String>,
-    pub a: Vec<Vec<String>>,
-    pub b: Vec<Vec<String>>,
-    pub c: Vec<Vec<String>>,
-    /// Empty: zero.
-    pub d: Vec<Vec<String>>,
-    /// A start deviation (an initial-condition response), if any.
-    pub x0: Option<Vec<String>>,
-}
-
-/// Analyses a hand-written linear system.
-pub fn analyse_linear(sys: &LinearSystem, seed: u64) -> Result<Report> {
-    let syms = Symbols {
-        names: sys.params.iter().map(|p| p.0.clone()).collect(),
-        lower: sys.params.iter().map(|p| p.1).collect(),
-        upper: sys.params.iter().map(|p| p.2).collect(),
-        nominal: sys.params.iter().map(|_| 1.0).collect(),
-    };
-    let names = syms.all_names();
-    let nv = syms.nv();
-    let parse = |t: &str| -> Result<RatFunc> {
-        parse_ratfunc(t, &names).map_err(|e| Error::msg(format!("ident: {}: {e}", sys.name)))
-    };
-    let grid =
-        |m: &[Vec<String>], rows: usize, cols: usize, what: &str| -> Result<Vec<Vec<RatFunc>>> {
-            if m.is_empty() {
-                return Ok(vec![vec![RatFunc::zero(nv); cols]; rows]);
-            }
-            if m.len() != rows || m.iter().any(|r| r.len() != cols) {
-                return Err(Error::msg(format!(
-                    "ident: {}: {what} must be {rows} x {cols}",
-                    sys.name
-                )));
-            }
-            m.iter()
-                .map(|r| r.iter().map(|t| parse(t)).collect())
-                .collect()
-        };
-    let (n, ni, no) = (sys.states.len(), sys.inputs.len(), sys.outputs.len());
-    let lin = Linear {
-        state_names: sys.states.clone(),
-        input_names: sys.inputs.clone(),
-        output_names: sys.outputs.clone(),
-        a: grid(&sys.a, n, n, "A")?,
-        b: grid(&sys.b, n, ni, "B")?,
-        c: grid(&sys.c, no, n, "C")?,
-        d: grid(&sys.d, no, ni, "D")?,
-        x0: match &sys.x0 {
-            Some(v) => Some(v.iter().map(|t| parse(t)).collect::<Result<_>>()?),
-            None => None,
-        },
-        e: None,
-        delays: vec![None; no],
-        side: None,
-    };
-    let tfs = tf::transfer_functions(&lin, nv, syms.s());
-    let op = Operating {
-        kind: OpKind::Given,
-        states: vec![RatFunc::zero(nv); n],
-        states_f64: vec![0.0; n],
-        start_f64: vec![0.0; n],
-        switches: Vec::new(),
-        static_eqs: Vec::new(),
-        static_readings: Vec::new(),
-        notes: Vec::new(),
-        approximated: Default::default(),
-        rest_given: false,
-    };
-    let params = sys
-        .params
-        .iter()
-        .map(|(name, lo, hi)| ParamInfo {
-            name: name.clone(),
-            unit: String::new(),
-            scale: 1.0,
-            lower: *lo,
-            upper: *hi,
-            nominal: f64::NAN,
-            made_unknown: false,
-        })
-        .collect();
-    let exp = Experiment {
-        name: sys.name.clone(),
-        op,
-        lin,
-        tfs,
-        state_units: vec![(1.0, String::new()); n],
-        notes: Vec::new(),
-    };
-    finish(
-        sys.name.clone(),
-        "a linear system given directly".into(),
-        None,
-        params,
-        syms,
-        vec![exp],
-        seed,
-    )
 }
