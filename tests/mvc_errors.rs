@@ -311,7 +311,8 @@ fn fes_refuses_an_experiment_without_a_force_step_and_a_failed_fit() {
     );
     assert!(!out.contains("NaN"), "{out}");
     // Held above the passive rest angle: only a negative scale would do,
-    // and the fit runs to zero; that is a failure, not "scale 0, CI NaN".
+    // and the fit runs towards zero, where the data no longer determine
+    // it; that is a failure, not "scale 0, CI NaN".
     let rows: String = (0..20).map(|k| format!("{k},150\n")).collect();
     let up = scratch("traj_up.csv", &format!("time [s],theta [deg]\n{rows}"));
     fails_with(
@@ -326,6 +327,6 @@ fn fes_refuses_an_experiment_without_a_force_step_and_a_failed_fit() {
             "--data",
             up.to_str().unwrap(),
         ]),
-        &["fit failed", "ran off"],
+        &["fit failed", "the scale", "check the units of the data"],
     );
 }
