@@ -8,6 +8,8 @@ pub mod diagnose;
 pub mod fit;
 pub mod ir;
 pub mod mvc;
+pub mod outfile;
+pub mod panics;
 pub mod progress;
 pub mod syntax;
 pub mod units;

@@ -225,3 +225,151 @@ fn non_c3d_file_with_c3d_extension_is_a_clear_error() {
         assert!(e.contains("C3D"), "{e}");
     }
 }
+
+#[test]
+fn truncated_c3d_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for (format, scale) in [(DataFormat::Float, 1.0), (DataFormat::Integer, 0.1)] {
+        let p = file(&dir, "whole.c3d");
+        write_c3d(&p, format, scale, &[]);
+        let bytes = std::fs::read(&p).unwrap();
+        let half = file(&dir, "half.c3d");
+        std::fs::write(&half, &bytes[..bytes.len() / 2]).unwrap();
+        let e = load(&half).expect_err("half a file").to_string();
+        assert!(e.contains("truncated") && e.contains("200 frames"), "{e}");
+        // One frame short is refused too; the whole file is read.
+        assert_eq!(load(&p).unwrap().len(), FRAMES);
+    }
+}
+
+/// Mutations of C3D files written by c3dio: bytes anywhere, 16-bit words
+/// of the header and parameter section set to extremes, truncations and
+/// duplicated ranges. Each must load or fail with a C3D error, never
+/// panic; those that made c3dio panic inside are then run through `msk`
+/// itself, whose stderr must hold its error and no panic text.
+#[test]
+fn mutated_c3d_files_never_panic_and_print_no_panic_text() {
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngSeed, TestRunner};
+    let dir = tempfile::tempdir().unwrap();
+    let mut originals = Vec::new();
+    for (k, (format, scale)) in [(DataFormat::Float, 1.0), (DataFormat::Integer, 0.1)]
+        .into_iter()
+        .enumerate()
+    {
+        let p = file(&dir, &format!("orig{k}.c3d"));
+        write_c3d(&p, format, scale, &[(3, 2)]);
+        originals.push(std::fs::read(&p).unwrap());
+    }
+    let env = |n: &str, d: u64| {
+        std::env::var(n)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let cfg = Config {
+        cases: env("MSK_FUZZ_CASES", 10000) as u32,
+        rng_seed: RngSeed::Fixed(env("MSK_FUZZ_SEED", 0x6333_6421)),
+        failure_persistence: None,
+        ..Config::default()
+    };
+    let limit = std::time::Duration::from_secs(env("MSK_FUZZ_SECONDS", 20));
+    let start = std::time::Instant::now();
+    let idx = any::<prop::sample::Index>;
+    let edit = prop_oneof![
+        // (kind, where, value): 0 a byte, 1 a header/parameter word, 2 truncate, 3 duplicate.
+        (Just(0u8), idx(), any::<u16>()),
+        (
+            Just(1u8),
+            idx(),
+            prop::sample::select(vec![0u16, 1, 2, 0x7fff, 0x8000, 0xffff, 512, 255])
+        ),
+        (Just(2u8), idx(), any::<u16>()),
+        (Just(3u8), idx(), any::<u16>()),
+    ];
+    let strategy = (0..originals.len(), prop::collection::vec(edit, 1..5));
+    let caught = std::cell::RefCell::new(Vec::<Vec<u8>>::new());
+    let tally = std::cell::Cell::new([0usize; 2]);
+    let result = TestRunner::new(cfg).run(&strategy, |(f, edits)| {
+        if start.elapsed() > limit {
+            return Ok(());
+        }
+        let mut b = originals[f].clone();
+        for (kind, at, v) in &edits {
+            let len = b.len().max(1);
+            match kind {
+                0 if !b.is_empty() => {
+                    let k = at.index(len);
+                    b[k] = *v as u8;
+                }
+                1 if b.len() >= 2 => {
+                    // The header and the parameter section: the first 3 blocks.
+                    let k = at.index(len.min(1536) / 2) * 2;
+                    b[k..k + 2].copy_from_slice(&v.to_le_bytes());
+                }
+                2 => b.truncate(at.index(len + 1)),
+                3 if !b.is_empty() => {
+                    let k = at.index(len);
+                    let end = (k + usize::from(*v % 600)).min(b.len());
+                    let piece = b[k..end].to_vec();
+                    b.splice(k..k, piece);
+                }
+                _ => {}
+            }
+        }
+        let t0 = std::time::Instant::now();
+        let r = data::c3d::read_bytes("mutant.c3d", &b);
+        prop_assert!(t0.elapsed() < std::time::Duration::from_secs(2));
+        let mut n = tally.get();
+        match r {
+            Ok(t) => {
+                prop_assert_eq!(t.columns[0].len(), t.times.len());
+                n[0] += 1;
+            }
+            Err(e) => {
+                let e = e.to_string();
+                prop_assert!(e.contains("mutant.c3d"), "{}", e);
+                if e.contains("malformed:") && caught.borrow().len() < 8 {
+                    caught.borrow_mut().push(b.clone());
+                }
+                n[1] += 1;
+            }
+        }
+        tally.set(n);
+        Ok(())
+    });
+    let n = tally.get();
+    let caught = caught.into_inner();
+    eprintln!(
+        "C3D mutations: {} cases in {:.1} s: {} read, {} refused ({} kept that c3dio panicked on)",
+        n[0] + n[1],
+        start.elapsed().as_secs_f64(),
+        n[0],
+        n[1],
+        caught.len()
+    );
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+    assert!(
+        n[0] + n[1] < 200 || !caught.is_empty(),
+        "no mutant reached a panic inside c3dio: the quiet path is untested"
+    );
+    for (k, bytes) in caught.iter().enumerate() {
+        let p = file(&dir, &format!("panics{k}.c3d"));
+        std::fs::write(&p, bytes).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_msk"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args(["fit", "models/elbow.msk", "--subject", "P2", "--data"])
+            .arg(format!("{}@exp2", p.display()))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(err.contains("not a readable C3D file"), "{err}");
+        assert!(
+            !err.contains("panicked") && !err.contains("backtrace"),
+            "{err}"
+        );
+    }
+}

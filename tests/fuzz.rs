@@ -1,11 +1,12 @@
 //! Property tests of "never a panic on any input". Inputs: random
 //! streams of the language's own tokens; models generated from the
 //! grammar's productions; a one-joint template with every value random;
-//! random byte and word mutations of the bundled models; deeply nested and
-//! very long expressions. Each must come back from the parser and checker
+//! random byte and word mutations of the bundled models (replaced,
+//! inserted, deleted, duplicated and swapped tokens); their numbers set to
+//! extreme values; deeply nested and very long expressions. Each must come back from the parser and checker
 //! as a model or as located diagnostics, and a model that compiles must
 //! start and run a short simulation (or fail with an error), all without a
-//! panic or a stack overflow.
+//! panic or a stack overflow, and each case within `MSK_FUZZ_CASE_SECONDS`.
 //!
 //! Bounded for CI: `MSK_FUZZ_CASES` cases per property (default 10000), and
 //! each property stops taking new cases after `MSK_FUZZ_SECONDS` (default
@@ -310,6 +311,13 @@ fn config() -> Config {
     }
 }
 
+/// The longest one case may take (`MSK_FUZZ_CASE_SECONDS`, default 10 s:
+/// a case takes milliseconds; this catches a run that its integration
+/// bounds fail to stop, with room for a loaded machine).
+fn case_bound() -> Duration {
+    Duration::from_secs(env_u64("MSK_FUZZ_CASE_SECONDS", 10))
+}
+
 /// Wall-clock budget of one property: true once it is spent.
 struct Budget {
     start: Instant,
@@ -379,6 +387,9 @@ fn exercise(name: &str, text: &str, opts: &Options) -> Reached {
                 return Reached::Compiled;
             };
             st.max_events = 2_000;
+            // The simulator's own bound, smaller than the command line's
+            // (2 million steps) so that a stiff case ends in about a second.
+            st.max_steps = 200_000;
             if st.advance_to(0.05).is_err() {
                 return Reached::Compiled;
             }
@@ -806,9 +817,10 @@ fn mutate_words(text: &str, edits: &[(prop::sample::Index, u8, String)]) -> Stri
         let k = i
             .index(words.len().max(1))
             .min(words.len().saturating_sub(1));
-        match kind % 3 {
+        match kind % 4 {
             0 if !words.is_empty() => words[k] = tok.clone(),
             1 => words.insert(k, tok.clone()),
+            3 if k + 1 < words.len() => words.swap(k, k + 1),
             _ if !words.is_empty() => {
                 words.remove(k);
             }
@@ -843,19 +855,28 @@ where
 {
     let budget = Budget::new();
     let tally = std::cell::RefCell::new([0usize; 4]);
+    let slowest = std::cell::Cell::new(Duration::ZERO);
+    let bound = case_bound();
     let mut runner = proptest::test_runner::TestRunner::new(config());
     let result = runner.run(&strategy, |v| {
         if !budget.spent() {
+            let t0 = Instant::now();
             let r = run(&v);
+            let took = t0.elapsed();
+            slowest.set(slowest.get().max(took));
+            // Every run ends within its bound: the integration budgets
+            // stop a runaway model, never the wall clock.
+            prop_assert!(took < bound, "one case took {:?}", took);
             tally.borrow_mut()[r as usize] += 1;
         }
         Ok(())
     });
     let tally = tally.into_inner();
     eprintln!(
-        "{what}: {} cases in {:.1} s: {} refused by the parser, {} by the checker, {} compiled, {} simulated",
+        "{what}: {} cases in {:.1} s (slowest {:.3} s): {} refused by the parser, {} by the checker, {} compiled, {} simulated",
         tally.iter().sum::<usize>(),
         budget.start.elapsed().as_secs_f64(),
+        slowest.get().as_secs_f64(),
         tally[0],
         tally[1],
         tally[2],
@@ -941,6 +962,94 @@ fn word_mutations_of_models_never_panic() {
     assert!(
         n < 50 || t[3] > 0,
         "no mutated model reached the simulator: {t:?}"
+    );
+}
+
+/// Values out of any physical scale (and the plain extremes 0 and -1).
+const EXTREMES: &[&str] = &[
+    "0",
+    "-0",
+    "-1",
+    "1e308",
+    "-1e308",
+    "1e-308",
+    "5e-324",
+    "1e30",
+    "-1e30",
+    "1e-30",
+    "123456789012345678901234567890",
+    "99999",
+];
+
+/// Byte ranges of the numeric literals of `text` (digits, a point, an
+/// exponent), not parts of names such as `k_m1`.
+fn numbers(text: &str) -> Vec<(usize, usize)> {
+    let b = text.as_bytes();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < b.len() {
+        let starts = b[i].is_ascii_digit()
+            && (i == 0
+                || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_' || b[i - 1] == b'.'));
+        if !starts {
+            i += 1;
+            continue;
+        }
+        let s = i;
+        while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.') {
+            i += 1;
+        }
+        if i + 1 < b.len() && (b[i] == b'e' || b[i] == b'E') {
+            let mut j = i + 1;
+            if b[j] == b'-' || b[j] == b'+' {
+                j += 1;
+            }
+            if j < b.len() && b[j].is_ascii_digit() {
+                i = j;
+                while i < b.len() && b[i].is_ascii_digit() {
+                    i += 1;
+                }
+            }
+        }
+        out.push((s, i));
+    }
+    out
+}
+
+/// Replaces the picked numeric literals by extreme values.
+fn perturb_numbers(text: &str, picks: &[(prop::sample::Index, usize)]) -> String {
+    let spans = numbers(text);
+    if spans.is_empty() {
+        return text.to_string();
+    }
+    let mut chosen: Vec<(usize, usize, &str)> = picks
+        .iter()
+        .map(|(i, v)| {
+            let (s, e) = spans[i.index(spans.len())];
+            (s, e, EXTREMES[v % EXTREMES.len()])
+        })
+        .collect();
+    chosen.sort_by_key(|c| std::cmp::Reverse(c.0));
+    chosen.dedup_by_key(|c| c.0);
+    let mut out = text.to_string();
+    for (s, e, v) in chosen {
+        out.replace_range(s..e, v);
+    }
+    out
+}
+
+#[test]
+fn extreme_numbers_in_models_never_panic_or_run_away() {
+    let picks = prop::collection::vec((any::<prop::sample::Index>(), any::<usize>()), 1..4);
+    let strategy = (model_index(), picks, options());
+    let t = fuzz("extreme numbers", strategy, |(m, picks, opts)| {
+        let (name, text) = MODELS[*m];
+        exercise(name, &perturb_numbers(text, picks), opts)
+    });
+    let n: usize = t.iter().sum();
+    assert!(
+        n < 50 || t[3] > 0,
+        "no model with extreme numbers reached the simulator: {t:?}"
     );
 }
 

@@ -120,8 +120,38 @@ fn create_dir(p: &Path) -> Result<()> {
         .map_err(|e| Error::msg(format!("{}: cannot create folder: {e}", p.display())))
 }
 
-pub fn run(out: &Path) -> Result<()> {
+/// Marks a folder as a demo's, which a later demo may write over.
+const MARKER: &str = ".msk-demo";
+
+/// The demo writes only into a new or empty folder, or one an earlier demo
+/// wrote (its marker file): never over files of the user's.
+fn claim_folder(out: &Path) -> Result<()> {
+    match std::fs::read_dir(out) {
+        Ok(mut entries) => {
+            if entries.next().is_some() && !out.join(MARKER).is_file() {
+                return Err(Error::msg(format!(
+                    "-o {}: the folder is not empty and was not written by `msk demo`; name a new or empty folder",
+                    out.display()
+                )));
+            }
+        }
+        Err(_) if out.exists() => {
+            return Err(Error::msg(format!(
+                "-o {}: not a folder; name a new or empty folder",
+                out.display()
+            )));
+        }
+        Err(_) => {}
+    }
     create_dir(out)?;
+    crate::outfile::write(
+        &out.join(MARKER),
+        "written by `msk demo`: a later demo may replace this folder's files\n",
+    )
+}
+
+pub fn run(out: &Path) -> Result<()> {
+    claim_folder(out)?;
     let model_path = super::demo_files::write(&out.join("inputs"))?;
     let text = std::fs::read_to_string(&model_path)
         .map_err(|e| Error::msg(format!("{}: cannot read: {e}", model_path.display())))?;
@@ -450,9 +480,9 @@ fn simulate_step(cx: &mut Ctx) -> Result<Outcome> {
             let wall = t0.elapsed();
             let csv = format!("sim/{name}.csv");
             let path = cx.out.join(&csv);
-            let mut f = std::fs::File::create(&path)
-                .map_err(|e| Error::msg(format!("{}: cannot write: {e}", path.display())))?;
+            let mut f = crate::outfile::Pending::create(&path)?;
             sim::csv::write(&mut f, &names, &run.times, &run.rows)?;
+            f.commit()?;
             for w in &run.warnings {
                 warnings.push(format!("{name}: {w}"));
             }

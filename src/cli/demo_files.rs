@@ -51,8 +51,7 @@ pub fn write(dir: &Path) -> Result<PathBuf> {
                 Error::msg(format!("{}: cannot create folder: {e}", parent.display()))
             })?;
         }
-        std::fs::write(&path, text)
-            .map_err(|e| Error::msg(format!("{}: cannot write: {e}", path.display())))?;
+        crate::outfile::write(&path, text)?;
     }
     Ok(dir.join(MODEL))
 }

@@ -5,7 +5,7 @@
 use super::demo::{Ctx, Outcome};
 use super::fit_cmd::{plot_fit, plot_surface};
 use crate::data;
-use crate::diag::{Error, Result};
+use crate::diag::Result;
 use crate::diagnose::{DiagnoseOptions, diagnose};
 use crate::fit::{FitOptions, Objective, Problem, Seeds, TrialSpec};
 use crate::ir::print::fmt_sig;
@@ -184,8 +184,7 @@ pub fn diagnose_step(cx: &mut Ctx) -> Result<Outcome> {
     };
     let d = diagnose(&cx.session, &[spec], &opts)?;
     let aug = cx.out.join("elbow_augmented.msk");
-    std::fs::write(&aug, &d.augmented)
-        .map_err(|e| Error::msg(format!("{}: cannot write: {e}", aug.display())))?;
+    crate::outfile::write(&aug, &d.augmented)?;
     let mut s = Section::new("Diagnose");
     s.text(
         "`msk diagnose models/elbow.msk --subject P2 --data models/data/elbow_P2_exp3_dry_friction.csv@exp3 -o elbow_augmented.msk`: \

@@ -5,6 +5,7 @@ use crate::data::{self, LoadOptions};
 use crate::diag::{Error, Result};
 use crate::diagnose::{self, DiagnoseOptions};
 use crate::fit::{FitOptions, FitResult, Objective, Optimizer, Problem, Seeds, TrialSpec};
+use crate::outfile::{Output, refuse_overlap};
 use crate::report::plot::{self, Panel, Series};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -54,7 +55,7 @@ pub struct FitArgs {
     /// Write an SVG of measured vs simulated and the residual.
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Error surface over two estimated parameters, P1,P2 (SVG next to --plot or error_surface.svg).
+    /// Error surface over two estimated parameters, P1,P2 (needs --plot: written beside it as error_surface.svg).
     #[arg(long, value_delimiter = ',')]
     pub surface: Vec<String>,
     #[arg(long)]
@@ -436,21 +437,76 @@ pub fn plot_surface(path: &Path, pb: &Problem, res: &FitResult, names: &[String]
     )
 }
 
+/// Where `--surface` writes: beside `--plot`, which it needs (a file the
+/// user did not name is never written).
+fn surface_path(a: &FitArgs) -> Result<Option<PathBuf>> {
+    if a.surface.is_empty() {
+        return Ok(None);
+    }
+    match &a.plot {
+        Some(p) => Ok(Some(p.with_file_name("error_surface.svg"))),
+        None => Err(Error::msg(format!(
+            "--surface {}: needs --plot FILE.svg (the surface is written beside it, as error_surface.svg)",
+            a.surface.join(",")
+        ))),
+    }
+}
+
+/// The files a fit reads: the model, the trials file and every data file.
+fn input_paths(a: &FitArgs) -> Vec<PathBuf> {
+    let mut v = vec![a.file.clone()];
+    v.extend(a.data.iter().map(|d| PathBuf::from(parse_data_arg(d).0)));
+    if let Some(t) = &a.trials {
+        v.push(t.clone());
+        let dir = t.parent().unwrap_or(Path::new("."));
+        let listed = std::fs::read_to_string(t)
+            .ok()
+            .and_then(|text| toml::from_str::<TrialsFile>(&text).ok());
+        for e in listed.map(|f| f.trial).unwrap_or_default() {
+            v.extend(e.data.iter().chain(&e.average).map(|f| dir.join(f)));
+        }
+    }
+    v
+}
+
+/// Refuses, before any work, outputs that are inputs or one another.
+fn refuse_overwrites(a: &FitArgs, out: Option<&Path>) -> Result<()> {
+    let surface = surface_path(a)?;
+    let mut outputs = Vec::new();
+    if let Some(o) = out {
+        outputs.push(Output {
+            flag: "-o",
+            path: o,
+        });
+    }
+    if let Some(p) = &a.plot {
+        outputs.push(Output {
+            flag: "--plot",
+            path: p,
+        });
+    }
+    if let Some(s) = &surface {
+        outputs.push(Output {
+            flag: "--surface",
+            path: s,
+        });
+    }
+    let inputs = input_paths(a);
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    refuse_overlap(&outputs, &inputs)
+}
+
 pub fn fit(a: &FitArgs) -> Result<()> {
     let session = Session::new(read_source(&a.file)?)?;
     let specs = trial_specs(a, &session)?;
     let opts = fit_options(a)?;
+    refuse_overwrites(a, None)?;
     let pb = Problem::new(&session, &specs, &opts)?;
     let res = pb.fit(&opts)?;
     if let Some(p) = &a.plot {
         plot_fit(p, &pb, &res.x)?;
     }
-    if !a.surface.is_empty() {
-        let path = a
-            .plot
-            .as_ref()
-            .map(|p| p.with_file_name("error_surface.svg"))
-            .unwrap_or_else(|| PathBuf::from("error_surface.svg"));
+    if let Some(path) = surface_path(a)? {
         plot_surface(&path, &pb, &res, &a.surface)?;
     }
     if a.json {
@@ -470,6 +526,7 @@ pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
     let session = Session::new(read_source(&a.fit.file)?)?;
     let specs = trial_specs(&a.fit, &session)?;
     let mut fo = fit_options(&a.fit)?;
+    refuse_overwrites(&a.fit, a.out.as_deref())?;
     // One indicator for the whole diagnosis rather than one per refit.
     fo.progress = None;
     let progress = show_progress(&a.fit).then(|| super::spinner(true));
@@ -485,8 +542,7 @@ pub fn diagnose(a: &DiagnoseArgs) -> Result<()> {
     }
     let d = d?;
     if let Some(o) = &a.out {
-        std::fs::write(o, &d.augmented)
-            .map_err(|e| Error::msg(format!("{}: cannot write: {e}", o.display())))?;
+        crate::outfile::write(o, &d.augmented)?;
     }
     if let Some(p) = &a.fit.plot {
         let augmented = Session::from_text(a.fit.file.display().to_string(), d.augmented.clone())?;

@@ -5,6 +5,7 @@ use super::ModelArgs;
 use crate::compile::Options;
 use crate::diag::{Error, Result};
 use crate::fmi::{host, package};
+use crate::outfile::{Output, refuse_overlap};
 use crate::sim;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -33,6 +34,10 @@ pub struct RunArgs {
     /// Communication step (default: DefaultExperiment stepSize).
     #[arg(long)]
     pub dt: Option<String>,
+    /// Measured inputs: a CSV with `time` and a column per FMU input
+    /// (units in brackets, converted to SI), each value held to the next row.
+    #[arg(long = "inputs", value_name = "FILE.csv")]
+    pub inputs: Option<PathBuf>,
     /// Output CSV (default: standard output).
     #[arg(short = 'o', long = "output")]
     pub out: Option<PathBuf>,
@@ -44,6 +49,11 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         experiment: a.experiment.clone(),
         sets: vec![],
     };
+    let out = [Output {
+        flag: "-o",
+        path: &a.out,
+    }];
+    refuse_overlap(&out, &[&a.model.file])?;
     let c = super::compile_file(&a.model.file, &opts)?;
     let built = package::build_with(&c.model, &package::load_runtime()?, &a.out)?;
     for w in &built.warnings {
@@ -126,18 +136,32 @@ fn time_arg(flag: &str, t: &Option<String>) -> Result<Option<f64>> {
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
+    if let Some(o) = &a.out {
+        let out = [Output {
+            flag: "-o",
+            path: o,
+        }];
+        let mut inputs = vec![a.fmu.as_path()];
+        inputs.extend(a.inputs.as_deref());
+        refuse_overlap(&out, &inputs)?;
+    }
     let fmu = host::Fmu::open(&a.fmu)?;
     let sets: Vec<(String, f64)> = a
         .sets
         .iter()
         .map(|s| parse_set(&fmu.md, s))
         .collect::<Result<_>>()?;
+    let table = a
+        .inputs
+        .as_deref()
+        .map(|p| super::measured::fmu_inputs(&fmu, p))
+        .transpose()?;
     let r = host::run(
         &fmu,
         &sets,
         time_arg("--t-end", &a.t_end)?,
         time_arg("--dt", &a.dt)?,
-        None,
+        table.as_ref(),
     )?;
     write_csv(a.out.as_deref(), &r)
 }
@@ -145,9 +169,9 @@ pub fn run(a: &RunArgs) -> Result<()> {
 fn write_csv(out: Option<&Path>, r: &host::RunResult) -> Result<()> {
     match out {
         Some(p) => {
-            let mut f = std::fs::File::create(p)
-                .map_err(|e| Error::msg(format!("{}: cannot write: {e}", p.display())))?;
-            sim::csv::write(&mut f, &r.names, &r.times, &r.rows)
+            let mut f = crate::outfile::Pending::create(p)?;
+            sim::csv::write(&mut f, &r.names, &r.times, &r.rows)?;
+            f.commit()
         }
         None => {
             let stdout = std::io::stdout();

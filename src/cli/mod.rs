@@ -10,11 +10,13 @@ mod fit_cmd;
 mod fmu_cmd;
 mod ident_cmd;
 pub mod inproc;
+mod measured;
 mod mvc_cmd;
 mod mvc_plot;
 
 use crate::compile::{self, Compiled, Options};
 use crate::diag::{Error, Result};
+use crate::outfile::{Output, refuse_overlap};
 use crate::sim::{self, Method};
 use crate::units::Dim;
 use clap::{Args, Parser, Subcommand};
@@ -69,6 +71,11 @@ pub struct SimulateArgs {
     /// Step of rk4.
     #[arg(long, default_value = "1ms")]
     pub step: String,
+    /// Measured inputs: a CSV with `time` and a column per model input
+    /// (units in brackets), interpolated linearly, instead of the inputs'
+    /// expressions; inputs without a column are zero.
+    #[arg(long = "inputs", value_name = "FILE.csv")]
+    pub inputs: Option<PathBuf>,
     /// Columns to write (default: the model's outputs).
     #[arg(long, value_delimiter = ',')]
     pub outputs: Vec<String>,
@@ -137,6 +144,15 @@ pub fn run(cli: Cli) -> Result<()> {
 
 /// `msk simulate`: the output columns and the run, before writing.
 pub fn simulate_table(a: &SimulateArgs) -> Result<(Vec<String>, sim::GridRun)> {
+    if let Some(o) = &a.out {
+        let out = [Output {
+            flag: "-o",
+            path: o,
+        }];
+        let mut inputs = vec![a.model.file.as_path()];
+        inputs.extend(a.inputs.as_deref());
+        refuse_overlap(&out, &inputs)?;
+    }
     let opts = Options {
         subject: a.model.subject.clone(),
         experiment: a.experiment.clone(),
@@ -166,7 +182,11 @@ pub fn simulate_table(a: &SimulateArgs) -> Result<(Vec<String>, sim::GridRun)> {
     } else {
         a.outputs.clone()
     };
-    let run = sim::run_on_grid(&c.model, method, t_end, dt, &names)?;
+    let inputs = match &a.inputs {
+        Some(p) => measured::inputs(&c.model, p, t_end)?,
+        None => sim::Inputs::Model,
+    };
+    let run = sim::run_on_grid_with(&c.model, method, t_end, dt, &names, inputs)?;
     Ok((names, run))
 }
 
@@ -177,9 +197,9 @@ fn simulate_command(a: &SimulateArgs) -> Result<()> {
     }
     match &a.out {
         Some(p) => {
-            let mut f = std::fs::File::create(p)
-                .map_err(|e| Error::msg(format!("{}: cannot write: {e}", p.display())))?;
-            sim::csv::write(&mut f, &names, &run.times, &run.rows)
+            let mut f = crate::outfile::Pending::create(p)?;
+            sim::csv::write(&mut f, &names, &run.times, &run.rows)?;
+            f.commit()
         }
         None => {
             let mut csv = Vec::new();

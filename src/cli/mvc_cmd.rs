@@ -6,6 +6,7 @@ use crate::compile::Options;
 use crate::compile::session::Session;
 use crate::diag::{Error, Result};
 use crate::mvc::{self, CurveKind, Direction, Rig, fes};
+use crate::outfile::{Output, refuse_overlap};
 use crate::units::Dim;
 use clap::Args;
 use std::path::PathBuf;
@@ -161,6 +162,20 @@ pub fn mvc(a: &MvcArgs) -> Result<()> {
         d_cross_a: quantity("--d-cross-a", &a.d_cross_a, Dim::LENGTH)?,
         d_cross_b: quantity("--d-cross-b", &a.d_cross_b, Dim::LENGTH)?,
     };
+    let mut outputs = Vec::new();
+    if let Some(p) = &a.write {
+        outputs.push(Output {
+            flag: "--write",
+            path: p,
+        });
+    }
+    if let Some(p) = &a.plot {
+        outputs.push(Output {
+            flag: "--plot",
+            path: p,
+        });
+    }
+    refuse_overlap(&outputs, &[&a.data, &a.model])?;
     if a.write.is_some() && a.fit.is_none() {
         return Err(Error::msg("--write needs --fit gaussian|sarcomere"));
     }
@@ -240,6 +255,15 @@ fn positive_sd(flag: &str, text: &str) -> Result<f64> {
 }
 
 pub fn fes(a: &FesArgs) -> Result<()> {
+    if let Some(p) = &a.plot {
+        let mut inputs = vec![a.model.as_path()];
+        inputs.extend(a.data.as_deref());
+        let out = [Output {
+            flag: "--plot",
+            path: p,
+        }];
+        refuse_overlap(&out, &inputs)?;
+    }
     let c = compile_file(
         &a.model,
         &Options {
@@ -250,7 +274,7 @@ pub fn fes(a: &FesArgs) -> Result<()> {
     )?;
     let mut opts = fes::Options::default();
     if let Some(t) = &a.t_end {
-        opts.t_end = Some(quantity("--t-end", t, Dim::TIME)?);
+        opts.t_end = Some(super::parse_time("--t-end", t)?);
     }
     opts.isometric = match (&a.iso_angle, &a.iso_force) {
         (Some(ang), Some(f)) => {

@@ -379,6 +379,24 @@ impl Ctx<'_> {
         }
     }
 
+    /// A `let` nothing uses is never lowered on demand: lower it here, so
+    /// that its mistakes (a reference to itself, a unit error) are found,
+    /// and say that it is unused.
+    pub fn check_unused_lets(&mut self) {
+        for i in 0..self.file.lets.len() {
+            if self.let_values[i].is_some() {
+                continue;
+            }
+            let decl = self.file.lets[i].clone();
+            if self.lower_let(i).is_some() {
+                self.push(
+                    Diagnostic::warning(format!("`{}` is defined but never used", decl.name.name))
+                        .at(decl.name.span),
+                );
+            }
+        }
+    }
+
     fn lower_let(&mut self, i: usize) -> Option<(NodeId, Dim)> {
         if let Some(done) = self.let_values[i] {
             return Some(done);

@@ -315,6 +315,7 @@ impl<'a> Ctx<'a> {
         }
         self.build_equations();
         self.build_outputs();
+        self.check_unused_lets();
         self.apply_start_overrides();
         self.apply_input_overrides();
         if self.has_errors() {

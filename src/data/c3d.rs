@@ -50,6 +50,25 @@ fn check_structure(name: &str, bytes: &[u8]) -> Result<()> {
     if markers.saturating_mul(last - first + 1) > data_bytes {
         return not("the header's point count and frame range do not fit in the file");
     }
+    // Each frame holds four values per point and the analog samples, as
+    // 4-byte floats when the scale factor is negative, else 2-byte integers.
+    let sign_byte = match bytes[p0 + 3] {
+        0x54 => 15,
+        0x55 => 13,
+        _ => 12,
+    };
+    let value_bytes = if bytes[sign_byte] & 0x80 != 0 { 4 } else { 2 };
+    let frames = last - first + 1;
+    let need = frames
+        .saturating_mul(4 * markers + word(2))
+        .saturating_mul(value_bytes);
+    if need > data_bytes {
+        let per_frame = ((4 * markers + word(2)) * value_bytes).max(1);
+        return Err(Error::msg(format!(
+            "{name}: truncated C3D file: the header promises {frames} frames ({need} bytes of data), the file holds {data_bytes} bytes ({} whole frames)",
+            data_bytes / per_frame
+        )));
+    }
     Ok(())
 }
 
@@ -72,19 +91,26 @@ fn check_structure(name: &str, bytes: &[u8]) -> Result<()> {
 pub fn read(path: &Path) -> Result<Table> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| Error::msg(format!("{name}: cannot read: {e}")))?;
-    check_structure(&name, &bytes)?;
+    read_bytes(&name, &bytes)
+}
+
+/// [`read`] on the bytes of a file named `name`.
+pub fn read_bytes(name: &str, bytes: &[u8]) -> Result<Table> {
+    let name = name.to_string();
+    check_structure(&name, bytes)?;
     // c3dio 0.8 still indexes and unwraps inside parameter parsing; a panic
-    // there on a malformed file becomes an error rather than taking msk down.
+    // there on a malformed file becomes an error (with no panic text on
+    // stderr) rather than taking msk down.
     let parsed =
-        std::panic::catch_unwind(|| c3dio::C3d::from_bytes(&bytes).map_err(|e| format!("{e:?}")));
+        crate::panics::quietly(|| c3dio::C3d::from_bytes(bytes).map_err(|e| format!("{e:?}")));
     let c3d = match parsed {
         Ok(Ok(c)) => c,
         Ok(Err(e)) => {
             return Err(Error::msg(format!("{name}: not a readable C3D file: {e}")));
         }
-        Err(_) => {
+        Err(panic) => {
             return Err(Error::msg(format!(
-                "{name}: not a readable C3D file (its parameter or data section is malformed)"
+                "{name}: not a readable C3D file (its parameter or data section is malformed: {panic})"
             )));
         }
     };

@@ -300,6 +300,22 @@ fn row_of(rows: &[usize], k: usize) -> usize {
     }
 }
 
+/// A measured value of larger magnitude is a corrupt cell, not a
+/// measurement: its square overflows and a fit would stop at its start.
+pub const OUT_OF_SCALE: f64 = 1e100;
+
+/// A field spanning lines is a quote left open: it swallows the rows after
+/// it into one cell, so it is refused rather than read as fewer rows.
+pub fn unclosed_quote(rec: &::csv::StringRecord) -> std::result::Result<(), String> {
+    match rec.iter().find(|c| c.contains('\n')) {
+        Some(c) => Err(format!(
+            "a quoted field runs over {} lines: is its closing quote `\"` missing?",
+            c.lines().count()
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Reads an msk CSV file: a header row, `time` first, then one column per
 /// model input or output; a unit in brackets is honoured, none means SI.
 pub fn read_csv(path: &Path) -> Result<(Table, Vec<ColumnUnit>)> {
@@ -392,6 +408,7 @@ pub fn parse_csv(source: &str, text: &str) -> Result<(Table, Vec<ColumnUnit>)> {
         if rec.iter().all(|c| c.is_empty()) {
             continue;
         }
+        unclosed_quote(&rec).map_err(|m| Error::msg(format!("{source}: row {line}: {m}")))?;
         if rec.len() != nc {
             return Err(Error::msg(format!(
                 "{source}: row {line}: {} fields, the header has {nc}",
@@ -410,6 +427,12 @@ pub fn parse_csv(source: &str, text: &str) -> Result<(Table, Vec<ColumnUnit>)> {
                     ))
                 })?
             };
+            if v.abs() > OUT_OF_SCALE {
+                return Err(Error::msg(format!(
+                    "{source}: row {line}, column `{}`: `{cell}` is beyond any physical scale",
+                    units[i].name
+                )));
+            }
             if i == 0 {
                 if !v.is_finite() {
                     return Err(Error::msg(format!(
@@ -473,10 +496,15 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<(Table, Vec<ColumnUnit>)>
     }
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::msg(format!("{}: cannot read: {e}", path.display())))?;
-    let name = path.display().to_string();
+    load_text(&path.display().to_string(), &text, opts)
+}
+
+/// [`load`] on the text of a file named `name` (any format but C3D).
+pub fn load_text(name: &str, text: &str, opts: &LoadOptions) -> Result<(Table, Vec<ColumnUnit>)> {
+    let angle = opts.angle_name.clone().unwrap_or_else(|| "theta".into());
     let first = text.lines().next().unwrap_or("").trim();
     if first.starts_with("Trajectories") {
-        let mut t = vicon::parse(&name, &text)?;
+        let mut t = vicon::parse(name, text)?;
         if opts.sync {
             t = sync_release(&t, "wrist_z", 0.1, 10)?;
         }
@@ -491,18 +519,18 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<(Table, Vec<ColumnUnit>)>
                 "{name}: a pendule_pi log holds several packets; choose one (FILE#N, or `packet = N` in the trials file)"
             ))
         })?;
-        let mut t = native::pendule_pi(&name, &text, packet)?;
+        let mut t = native::pendule_pi(name, text, packet)?;
         t.rename("angle", &angle);
         let units = angle_units(&t);
         return Ok((t, units));
     }
-    if native::is_rotary(&text) {
-        let mut t = native::rotary(&name, &text)?;
+    if native::is_rotary(text) {
+        let mut t = native::rotary(name, text)?;
         t.rename("angle", &angle);
         let units = angle_units(&t);
         return Ok((t, units));
     }
-    parse_csv(&name, &text)
+    parse_csv(name, text)
 }
 
 fn angle_units(t: &Table) -> Vec<ColumnUnit> {

@@ -155,6 +155,10 @@ pub struct Trial {
     pub inputs: Inputs,
     pub notes: Vec<String>,
     pub quantum: Option<f64>,
+    /// The trial's own settings (NAME=VALUE).
+    pub sets: Vec<String>,
+    /// Doubts about the data (an angle column implausible in radians).
+    pub warnings: Vec<String>,
 }
 
 impl Trial {
@@ -208,6 +212,19 @@ fn window_samples(table: &Table, model: &Model, window: Option<(f64, f64)>) -> R
     let keep: Vec<usize> = (0..table.len())
         .filter(|&k| table.times[k] >= w0 - 1e-12 && table.times[k] <= w1 + 1e-12)
         .collect();
+    // A handful of a long record's samples in the window: most likely a
+    // time column in another unit than its header says (ms under `[s]`).
+    if keep.len() < 10 && table.len() >= 10 * keep.len().max(1) {
+        return Err(Error::msg(format!(
+            "{}: only {} of {} samples lie between {w0} s and {w1} s (the data span {} to {} s): is the time column in the unit its header names?",
+            table.source,
+            keep.len(),
+            table.len(),
+            table.times.first().copied().unwrap_or(f64::NAN),
+            t_end_data
+        ))
+        .with_help("give the unit in the header (`time [ms]`), or a --window"));
+    }
     if keep.len() < 2 {
         return Err(Error::msg(format!(
             "{}: fewer than 2 samples between {w0} s and {w1} s (the data span {} to {} s; time 0 is the release)",
@@ -323,6 +340,32 @@ fn bind_columns(spec: &TrialSpec, model: &Model, keep: &[usize]) -> Result<(Vec<
     Ok((columns, inputs))
 }
 
+/// An angle column without a unit is read in radians; values beyond two
+/// turns are no joint angle in radians, most likely degrees.
+fn angle_unit_doubts(spec: &TrialSpec, columns: &[Column]) -> Vec<String> {
+    let unitless = |n: &str| {
+        spec.units
+            .iter()
+            .find(|u| u.name == n)
+            .is_none_or(|u| u.unit.is_none())
+    };
+    columns
+        .iter()
+        .filter(|c| c.dim == Dim::ANGLE && unitless(&c.data))
+        .filter_map(|c| {
+            let top = c.measured.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            (top > 4.0 * std::f64::consts::PI).then(|| {
+                format!(
+                    "column `{}` has no unit, so it is read in rad, but its values reach {top:.4} ({:.0} deg): if it is in degrees, write `{} [deg]` in the header",
+                    c.data,
+                    top.to_degrees(),
+                    c.data
+                )
+            })
+        })
+        .collect()
+}
+
 /// One trial: its variant of the model compiled (once, by the session)
 /// and its data bound.
 fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<Trial> {
@@ -337,6 +380,7 @@ fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<
     let table = &spec.table;
     let keep = window_samples(table, &model, opts.window)?;
     let (columns, inputs) = bind_columns(spec, &model, &keep)?;
+    let warnings = angle_unit_doubts(spec, &columns);
     Ok(Trial {
         label: spec.label.clone(),
         experiment: spec.experiment.clone(),
@@ -347,7 +391,29 @@ fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<
         inputs,
         notes: table.notes.clone(),
         quantum: table.quantum,
+        sets: spec.sets.clone(),
+        warnings,
     })
+}
+
+/// A `--set` of an estimated parameter would be overwritten by the fit.
+fn refuse_set_estimate(name: &str, opts: &FitOptions, trials: &[Trial]) -> Result<()> {
+    let named = |s: &String| s.split_once('=').is_some_and(|(n, _)| n.trim() == name);
+    if let Some(s) = opts.sets.iter().find(|s| named(s)) {
+        return Err(Error::msg(format!(
+            "--set {s}: `{name}` is estimated, so the fit would replace this value: leave it out of the estimates (--estimate) to hold it, or drop the --set"
+        )));
+    }
+    if let Some((t, s)) = trials
+        .iter()
+        .find_map(|t| t.sets.iter().find(|s| named(s)).map(|s| (t, s)))
+    {
+        return Err(Error::msg(format!(
+            "trial {}: set {s}: `{name}` is estimated, so the fit would replace this value: leave it out of the estimates or drop the setting",
+            t.label
+        )));
+    }
+    Ok(())
 }
 
 /// The estimated quantities: each named parameter shared by the trials,
@@ -383,6 +449,7 @@ fn estimated_vars(model0: &Model, trials: &[Trial], opts: &FitOptions) -> Result
             )));
         };
         let p = &model0.params[i0];
+        refuse_set_estimate(name, opts, trials)?;
         let (lower, upper, guess) = match p.role {
             Role::Estimated {
                 lower,
@@ -771,6 +838,12 @@ impl Problem {
         if let Some(pb) = &self.progress {
             pb.finish_and_clear();
         }
+        if !best.objective.is_finite() {
+            return Err(Error::msg(format!(
+                "fit: the objective is {} at the best start: a data value or a simulated output is out of any physical scale",
+                best.objective
+            )));
+        }
         let mut res = self.statistics(&best.x)?;
         res.reproduced = global::reproduced(&starts);
         res.starts = starts;
@@ -923,7 +996,11 @@ impl Problem {
             residuals: r,
             starts: Vec::new(),
             reproduced: 0,
-            warnings: Vec::new(),
+            warnings: self
+                .trials
+                .iter()
+                .flat_map(|t| t.warnings.iter().map(|w| format!("trial {}: {w}", t.label)))
+                .collect(),
             cycles: 0,
             converged: true,
             reason: String::new(),
@@ -1171,8 +1248,10 @@ impl FitResult {
 
     /// A readable summary.
     pub fn text(&self) -> String {
+        // The weighted residuals are in the first column's unit.
+        let unit = self.columns.first().map(|c| c.unit.as_str()).unwrap_or("");
         let mut s = format!(
-            "fit of `{}`: RMSE {:.4e}, MAE {:.4e} over {} samples ({} trial(s)); {} simulations, {:.2} s\n",
+            "fit of `{}`: RMSE {:.4e} {unit}, MAE {:.4e} {unit} over {} samples ({} trial(s)); {} simulations, {:.2} s\n",
             self.model,
             self.rmse,
             self.mae,
@@ -1186,6 +1265,12 @@ impl FitResult {
                 "  {} starts; {} reached the best objective\n",
                 self.starts.len(),
                 self.reproduced
+            ));
+        }
+        if !self.converged {
+            s.push_str(&format!(
+                "  warning: NOT CONVERGED ({}): the values below are where the optimizer stopped\n",
+                self.reason
             ));
         }
         for w in &self.warnings {
@@ -1211,7 +1296,7 @@ impl FitResult {
         }
         for t in &self.trials {
             s.push_str(&format!(
-                "  trial {:<20} RMSE {:.4e}  MAE {:.4e}  (n {}, effective {:.0})\n",
+                "  trial {:<20} RMSE {:.4e} {unit}  MAE {:.4e} {unit}  (n {}, effective {:.0})\n",
                 t.label, t.rmse, t.mae, t.n, t.n_eff
             ));
             if t.columns.len() > 1 {

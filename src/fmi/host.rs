@@ -191,14 +191,21 @@ impl ModelDescription {
         let mut r = quick_xml::Reader::from_str(text);
         let mut section = String::new();
         let mut in_var = false;
+        // Open elements: at the end of the text none may be left, or the
+        // file was cut short (a truncated description must not run).
+        let mut open: Vec<String> = Vec::new();
         loop {
             let ev = r
                 .read_event()
                 .map_err(|e| Error::msg(format!("modelDescription.xml: {e}")))?;
             let (e, empty) = match &ev {
-                Event::Start(e) => (e.clone(), false),
+                Event::Start(e) => {
+                    open.push(AsRef::<str>::as_ref(&e.name()).to_string());
+                    (e.clone(), false)
+                }
                 Event::Empty(e) => (e.clone(), true),
                 Event::End(e) => {
+                    open.pop();
                     let n = e.name();
                     let name: String = AsRef::<str>::as_ref(&n).to_string();
                     if name == "ScalarVariable" {
@@ -209,7 +216,15 @@ impl ModelDescription {
                     }
                     continue;
                 }
-                Event::Eof => break,
+                Event::Eof => match open.last() {
+                    Some(inner) => {
+                        return Err(Error::msg(format!(
+                            "modelDescription.xml: truncated: the text ends inside <{inner}> ({} element(s) left open)",
+                            open.len()
+                        )));
+                    }
+                    None => break,
+                },
                 _ => continue,
             };
             let name: String = AsRef::<str>::as_ref(&e.name()).to_string();

@@ -200,8 +200,7 @@ pub fn build_with(model: &Model, lib: &[u8], out: &Path) -> Result<Built> {
     let p = prepare(model)?;
     let json = serde_json::to_vec(&p.resource).map_err(|e| Error::msg(format!("JSON: {e}")))?;
     let id = &p.resource.model_identifier;
-    let file = std::fs::File::create(out)
-        .map_err(|e| Error::msg(format!("{}: cannot write: {e}", out.display())))?;
+    let file = crate::outfile::Pending::create(out)?;
     let mut zip = zip::ZipWriter::new(file);
     let deflate = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);
@@ -222,7 +221,7 @@ pub fn build_with(model: &Model, lib: &[u8], out: &Path) -> Result<Built> {
         zip.start_file(name, opts).map_err(zerr)?;
         zip.write_all(bytes).map_err(ierr)?;
     }
-    zip.finish().map_err(zerr)?;
+    zip.finish().map_err(zerr)?.commit()?;
     let bytes = std::fs::metadata(out).map_err(ierr)?.len();
     Ok(Built {
         guid: p.resource.guid.clone(),

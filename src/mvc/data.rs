@@ -109,6 +109,7 @@ pub fn parse_csv(text: &str) -> Result<Vec<Measurement>> {
             ..Measurement::default()
         }
         .place(k);
+        crate::data::unclosed_quote(&rec).map_err(|m| Error::msg(format!("{place}: {m}")))?;
         let get = |c: &Option<Col>| -> Result<Option<f64>> {
             let Some(c) = c else { return Ok(None) };
             let s = rec.get(c.index).unwrap_or("").trim();
@@ -139,8 +140,19 @@ pub fn parse_csv(text: &str) -> Result<Vec<Measurement>> {
         };
         let angle = required(&ca)?;
         let force = required(&cf)?;
-        let force_sd = get(&cols[2])?;
-        let angle_sd = get(&cols[3])?;
+        // An SD column with an empty cell: 0 would give the row all the
+        // weight, and any default would be a guess.
+        let sd = |c: &Option<Col>| -> Result<Option<f64>> {
+            match (get(c)?, c) {
+                (None, Some(c)) => Err(Error::msg(format!(
+                    "{place}, column `{}`: empty; give this row's standard deviation (or drop the column for all rows)",
+                    c.header
+                ))),
+                (v, _) => Ok(v),
+            }
+        };
+        let force_sd = sd(&cols[2])?;
+        let angle_sd = sd(&cols[3])?;
         for (v, c) in [(force_sd, &cols[2]), (angle_sd, &cols[3])] {
             if let (Some(v), Some(c)) = (v, c)
                 && v < 0.0

@@ -192,6 +192,13 @@ impl<'c> Simulator<'c> {
             )));
         }
         let t_end = opts.t_end.or(m.duration).unwrap_or(10.0);
+        // The settled angle is read at the end: a span of no time would
+        // report the start angle as settled.
+        if !(t_end > 0.0 && t_end.is_finite()) {
+            return Err(Error::msg(format!(
+                "simulated span {t_end} s: must be a positive time"
+            )));
+        }
         Ok(Simulator {
             ev: Evaluator::new(m.clone()),
             params: m.param_values(),

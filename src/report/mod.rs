@@ -161,8 +161,7 @@ impl Report {
 
 /// Writes a file with an error that names it.
 pub fn write_file(path: &Path, text: &str) -> Result<()> {
-    std::fs::write(path, text)
-        .map_err(|e| Error::msg(format!("{}: cannot write: {e}", path.display())))
+    crate::outfile::write(path, text)
 }
 
 const CSS: &str = "body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; line-height: 1.45; color: #1b1b1b; background: #fff; }

@@ -65,8 +65,7 @@ pub fn svg(panels: &[Panel]) -> Result<String> {
 pub fn write_svg(path: &Path, panels: &[Panel]) -> Result<()> {
     let text =
         svg(panels).map_err(|e| Error::msg(format!("{}: {}", path.display(), e.message())))?;
-    std::fs::write(path, text)
-        .map_err(|e| Error::msg(format!("{}: cannot write: {e}", path.display())))
+    crate::outfile::write(path, text)
 }
 
 /// A tick label: the value rounded to 10 significant digits (so that
@@ -333,8 +332,7 @@ pub fn write_heatmap(
         }
         root.present().map_err(plot_err)?;
     }
-    std::fs::write(path, buf)
-        .map_err(|e| Error::msg(format!("{}: cannot write: {e}", path.display())))
+    crate::outfile::write(path, buf)
 }
 
 #[cfg(test)]

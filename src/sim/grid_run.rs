@@ -28,8 +28,21 @@ pub fn run_on_grid(
     dt: f64,
     names: &[String],
 ) -> Result<GridRun> {
+    run_on_grid_with(model, method, t_end, dt, names, Inputs::Model)
+}
+
+/// [`run_on_grid`] with the inputs given (a measured table) instead of the
+/// model's expressions.
+pub fn run_on_grid_with(
+    model: &Model,
+    method: Method,
+    t_end: f64,
+    dt: f64,
+    names: &[String],
+    inputs: Inputs,
+) -> Result<GridRun> {
     let ev = Evaluator::new(model.clone());
-    let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, method)?;
+    let mut st = Stepper::new(&ev, None, 0.0, None, inputs, method)?;
     let times = super::grid(0.0, t_end, dt);
     // Geometry was checked over the declared ranges only: scan the dense
     // solution (not just the output grid) for an excursion, piece by piece

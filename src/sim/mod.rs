@@ -12,7 +12,7 @@
 pub mod csv;
 pub mod dense;
 pub mod grid_run;
-pub use grid_run::{GridRun, run_on_grid};
+pub use grid_run::{GridRun, run_on_grid, run_on_grid_with};
 
 use crate::diag::{Error, Result};
 use crate::eval::{Evaluator, FrictionMode, Modes, Workspace};

@@ -164,10 +164,24 @@ fn pest_error(source: &Arc<Source>, e: pest::error::Error<Rule>) -> Error {
         .take_while(|c| !c.is_whitespace())
         .take(20)
         .collect();
-    let found_desc = if found.is_empty() {
-        "end of file".to_string()
-    } else {
-        format!("`{found}`")
+    let next = source.text.get(start..).and_then(|s| s.chars().next());
+    // Whitespace the grammar does not take (a non-breaking space from a
+    // word processor) looks like a space: name it by its code point.
+    let odd_space = next.filter(|c| c.is_whitespace() && !matches!(c, ' ' | '\t' | '\r' | '\n'));
+    let found_desc = match next {
+        _ if !found.is_empty() => format!("`{found}`"),
+        None => "end of file".to_string(),
+        Some('\n' | '\r') => "end of line".to_string(),
+        Some(c) if odd_space.is_some() => format!(
+            "{} (U+{:04X}), which is not a space the language accepts",
+            if c == '\u{a0}' {
+                "a non-breaking space"
+            } else {
+                "a special space"
+            },
+            c as u32
+        ),
+        Some(c) => format!("`{c}`"),
     };
     let message = match &e.variant {
         ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
@@ -189,7 +203,9 @@ fn pest_error(source: &Arc<Source>, e: pest::error::Error<Rule>) -> Error {
     let mut d = Diagnostic::error(message)
         .at(Span::new(start, end))
         .label("here");
-    if found.chars().next().is_some_and(|c| c.is_ascii_digit()) || found.contains(['"']) {
+    if odd_space.is_some() {
+        d = d.help("replace it with a plain space");
+    } else if found.chars().next().is_some_and(|c| c.is_ascii_digit()) || found.contains(['"']) {
         d = d.help("statements start with a keyword; each number may be followed by a unit such as `m`, `kg`, `deg`");
     }
     Error::in_source(source, vec![d])
