@@ -848,7 +848,8 @@ impl Problem {
         }
         let mut res = self.statistics(&best.x)?;
         res.reproduced = global::reproduced(&starts);
-        res.warnings = self.start_warnings(&res.x, &res.residuals);
+        let start_warnings = self.start_warnings(&res.x, &res.residuals);
+        res.warnings.extend(start_warnings);
         res.starts = starts;
         res.cycles = cycles;
         res.converged = best.converged;
