@@ -47,9 +47,25 @@ fn simulated_in(
     seed: u64,
     sigma: f64,
 ) -> Table {
+    simulated_as(text, None, exp, output, column, t_end, seed, sigma)
+}
+
+/// `simulated_in` for a subject of the model (its default when None).
+#[allow(clippy::too_many_arguments)]
+fn simulated_as(
+    text: &str,
+    subject: Option<&str>,
+    exp: &str,
+    output: &str,
+    column: &str,
+    t_end: f64,
+    seed: u64,
+    sigma: f64,
+) -> Table {
     let c = compile(
         &Source::new("truth.msk", text),
         &Options {
+            subject: subject.map(String::from),
             experiment: Some(exp.into()),
             ..Options::default()
         },
@@ -117,6 +133,12 @@ fn expect(d: &Diagnosis, effect: &str, param: &str, truth: f64, map: fn(f64) -> 
         "{param}: {v} vs {truth}\n{}",
         d.text()
     );
+    let (lo, hi) = (map(p.ci95[0]), map(p.ci95[1]));
+    assert!(
+        lo <= truth && truth <= hi,
+        "{param}: the truth {truth} is outside [{lo}, {hi}]\n{}",
+        d.text()
+    );
     assert!(
         d.after.rmse <= 1.2 * SIGMA,
         "after {}\n{}",
@@ -136,21 +158,12 @@ fn with_joint_item(text: &str, item: &str) -> String {
 }
 
 #[test]
-fn coulomb_friction_found() {
-    let base = model_text("pendulum.msk");
-    let truth = with_joint_item(&base, "friction 1e-3 N m");
-    let d = run(&base, simulated(&truth, "theta", 1));
-    expect(&d, "coulomb_friction", "mu_pivot", 1e-3, |v| v);
-    assert!(d.augmented.contains("friction mu_pivot"));
-}
-
-#[test]
-fn diagnose_reports_progress_per_candidate() {
+fn coulomb_friction_found_with_progress_per_candidate() {
     let base = model_text("pendulum.msk");
     let truth = with_joint_item(&base, "friction 1e-3 N m");
     let spec = TrialSpec {
         label: "release".into(),
-        table: simulated(&truth, "theta", 12),
+        table: simulated(&truth, "theta", 1),
         units: vec![],
         experiment: Some("release".into()),
         sets: vec![],
@@ -166,6 +179,9 @@ fn diagnose_reports_progress_per_candidate() {
         &opts,
     )
     .unwrap();
+    expect(&d, "coulomb_friction", "mu_pivot", 1e-3, |v| v);
+    assert!(d.augmented.contains("friction mu_pivot"));
+    // One step of the progress bar per candidate refitted.
     assert!(!d.candidates.is_empty());
     assert_eq!(bar.position(), d.candidates.len() as u64);
     assert!(bar.message().contains("stage"), "{}", bar.message());
@@ -288,6 +304,28 @@ fn noise_free_data_gives_no_effect() {
     assert_eq!(d.augmented, base);
 }
 
+/// The report of a real record names its equivalences and says whether
+/// the library is exhausted.
+fn names_equivalences_and_library(d: &Diagnosis) {
+    let t = d.text();
+    for e in &d.equivalences {
+        assert!(
+            t.contains(&format!("equivalent: {} and {}", e.chosen, e.equivalent)),
+            "{t}"
+        );
+    }
+    if d.effect.is_some() && d.equivalences.is_empty() {
+        assert!(t.contains("equivalent: none"), "{t}");
+    }
+    let status = if d.exhausted {
+        "library: exhausted"
+    } else {
+        "library: not exhausted"
+    };
+    assert!(t.contains(status), "{t}");
+    assert_eq!(d.to_json()["library_exhausted"], d.exhausted);
+}
+
 fn real(p: &str) -> PathBuf {
     root().join("tests/data/real").join(p)
 }
@@ -326,6 +364,7 @@ fn rotary_pendulum_45_deg_has_dry_friction() {
         d.text()
     );
     assert!(d.after.rmse < 0.4 * d.before.rmse, "{}", d.text());
+    names_equivalences_and_library(&d);
     let j = d.to_json();
     assert!(j["parameters"]["mu_pivot"]["value"].as_f64().unwrap() > 0.0);
     assert_eq!(j["before"]["rmse"].as_f64(), Some(d.before.rmse));
@@ -394,6 +433,7 @@ fn pendule_pi_packets_0_to_4_need_offset_and_drag() {
     // What remains is stated: above the encoder's floor, library exhausted.
     assert!(d.after.rmse > d.noise_floor);
     assert!(d.exhausted, "{}", d.text());
+    names_equivalences_and_library(&d);
     assert!(
         d.notes.iter().any(|n| n.contains("quantises")),
         "{:?}",
@@ -479,6 +519,7 @@ fn thesis_pendulum_record_is_diagnosed_with_friction() {
         d.text()
     );
     assert!(d.after.rmse < 0.5 * d.before.rmse, "{}", d.text());
+    names_equivalences_and_library(&d);
 }
 
 #[test]
@@ -503,6 +544,8 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
             "--json",
             "-o",
             &aug.display().to_string(),
+            "--plot",
+            &dir.path().join("d.svg").display().to_string(),
         ])
         .current_dir(root())
         .output()
@@ -522,23 +565,50 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
             .iter()
             .all(|c| c["bic"].is_number() || c["bic"].is_null())
     );
-    // "bic" is absolute, "dbic" relative to the model before the stage:
-    // within a stage their difference is that model's BIC, the same for all.
-    let before: Vec<f64> = j["candidates"]
+    // "bic" is absolute, "dbic" relative to the model before the stage,
+    // both with the candidate's own effective sample size ("bic_before").
+    let stage0: Vec<&serde_json::Value> = j["candidates"]
         .as_array()
         .unwrap()
         .iter()
         .filter(|c| c["stage"] == 0 && c["bic"].is_number())
-        .map(|c| c["bic"].as_f64().unwrap() - c["dbic"].as_f64().unwrap())
         .collect();
-    assert!(before.len() >= 2, "{j}");
-    let b0 = before[0];
-    assert!(
-        before
-            .iter()
-            .all(|b| (b - b0).abs() < 1e-6 * b0.abs().max(1.0))
-    );
-    assert!(b0.abs() > 1.0, "{before:?}");
+    assert!(stage0.len() >= 2, "{j}");
+    for c in &stage0 {
+        let (b, d, b0) = (
+            c["bic"].as_f64().unwrap(),
+            c["dbic"].as_f64().unwrap(),
+            c["bic_before"].as_f64().unwrap(),
+        );
+        assert!((b - d - b0).abs() < 1e-6 * b0.abs().max(1.0), "{c}");
+        assert!(b0.abs() > 1.0, "{c}");
+        assert!(c["starts"].as_u64().unwrap() >= 1, "{c}");
+    }
+    // The global search is reported: starts run and how many agreed.
+    assert!(j["starts"].as_u64().unwrap() >= 2, "{j}");
+    assert!(j["starts_reproducing_best"].as_u64().unwrap() >= 2, "{j}");
+    // The plot shows the trial measured, before and after, and both
+    // residuals.
+    let svg = std::fs::read_to_string(dir.path().join("d.svg")).unwrap();
+    let texts: Vec<&str> = svg
+        .split("<text")
+        .skip(1)
+        .filter_map(|t| t.split_once('>').map(|(_, r)| r))
+        .filter_map(|r| r.split("</text>").next())
+        .map(str::trim)
+        .collect();
+    for label in [
+        "measured",
+        "before",
+        "after",
+        "residual before",
+        "residual after",
+    ] {
+        assert!(
+            texts.contains(&label),
+            "{label} missing from the plot: {texts:?}"
+        );
+    }
     let check = std::process::Command::new(env!("CARGO_BIN_EXE_msk"))
         .args(["check", &aug.display().to_string()])
         .output()
@@ -554,4 +624,282 @@ fn diagnose_cli_writes_an_augmented_model_that_checks() {
     for l in base.lines() {
         assert!(it.any(|x| x == l), "line `{l}` lost");
     }
+}
+
+#[test]
+fn demo_friction_example_reaches_the_global_optimum() {
+    // The demo's example: exp3 of subject P2 simulated with 0.08 N m of dry
+    // friction and 2 mrad noise; a 16-start fit of the augmented model
+    // reaches RMSE 1.926e-3 with mu 0.0801 [0.0790, 0.0812].
+    let text = model_text("elbow.msk");
+    let (table, units) = data::load(
+        &root().join("models/data/elbow_P2_exp3_dry_friction.csv"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let spec = TrialSpec {
+        label: "exp3".into(),
+        table,
+        units,
+        experiment: Some("exp3".into()),
+        sets: vec![],
+    };
+    let opts = DiagnoseOptions {
+        fit: FitOptions {
+            subject: Some("P2".into()),
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    let d = diagnose(
+        &Session::from_text("models/elbow.msk", text).unwrap(),
+        &[spec],
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(d.effects, ["coulomb_friction"], "{}", d.text());
+    let mu = d.fit.param("mu_elbow").unwrap();
+    assert!(
+        mu.ci95[0] <= 0.08 && 0.08 <= mu.ci95[1],
+        "mu {:?}\n{}",
+        mu.ci95,
+        d.text()
+    );
+    assert!(
+        (d.after.rmse - 1.926e-3).abs() <= 0.02 * 1.926e-3,
+        "{}",
+        d.text()
+    );
+    assert!(d.fit.reproduced >= 2, "{}", d.text());
+    assert!(!d.exhausted, "{}", d.text());
+}
+
+/// A case of the simulated suite: the effects adopted are exactly
+/// `wanted` (each, or one of its reported equivalents), each hidden value
+/// lies inside its reported 95 % interval (from the adopted fit, or from
+/// the equivalent's own refit), and the after-RMSE is within 1.25 noise.
+fn adopts(d: &Diagnosis, wanted: &[&str], hidden: &[(&str, f64)], sigma: f64) {
+    assert_eq!(d.effects.len(), wanted.len(), "{}", d.text());
+    for w in wanted {
+        let ok = d.effects.iter().any(|e| e == w)
+            || d.equivalences
+                .iter()
+                .any(|q| q.equivalent == *w && d.effects.contains(&q.chosen));
+        assert!(ok, "{w} not adopted nor reported equivalent\n{}", d.text());
+    }
+    for (name, truth) in hidden {
+        let ci = match d.fit.param(name) {
+            Some(p) => p.ci95,
+            None => d
+                .candidates
+                .iter()
+                .filter(|c| c.note.is_none())
+                .flat_map(|c| c.params.iter())
+                .find(|(n, _, _)| n == name)
+                .map(|(_, _, ci)| *ci)
+                .unwrap_or_else(|| panic!("no {name}\n{}", d.text())),
+        };
+        assert!(
+            ci[0] <= *truth && *truth <= ci[1],
+            "{name}: the truth {truth} is outside {ci:?}\n{}",
+            d.text()
+        );
+    }
+    assert!(
+        d.after.rmse <= 1.25 * sigma,
+        "after {} vs noise {sigma}\n{}",
+        d.after.rmse,
+        d.text()
+    );
+}
+
+#[test]
+fn gravity_tilt_found_or_its_equivalent() {
+    let base = model_text("pendulum.msk");
+    let truth = base.replace("9.81 m/s^2 down", "9.81 m/s^2 angle 2 deg");
+    let d = run(&base, simulated(&truth, "theta", 21));
+    adopts(
+        &d,
+        &["gravity_tilt"],
+        &[("gravity_tilt", 2f64.to_radians())],
+        SIGMA,
+    );
+}
+
+#[test]
+fn baseline_torque_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(&base, "torque 3e-3 N m");
+    let d = run(&base, simulated(&truth, "theta", 22));
+    adopts(&d, &["baseline_torque"], &[("tau0_pivot", 3e-3)], SIGMA);
+}
+
+#[test]
+fn joint_stiffness_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(&base, "spring 0.03 N m/rad rest 0.2 rad");
+    let d = run(&base, simulated(&truth, "theta", 23));
+    adopts(
+        &d,
+        &["joint_stiffness"],
+        &[("k_pivot", 0.03), ("rest_pivot", 0.2)],
+        SIGMA,
+    );
+}
+
+#[test]
+fn joint_limit_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(&base, "limit above 0.5 rad stiffness 2 N m/rad");
+    let d = run(&base, simulated(&truth, "theta", 24));
+    adopts(
+        &d,
+        &["joint_limit"],
+        &[("th_lim_pivot", 0.5), ("k_lim_pivot", 2.0)],
+        SIGMA,
+    );
+}
+
+#[test]
+fn nonlinear_passive_stiffness_found() {
+    let base = model_text("pendulum.msk");
+    let truth = with_joint_item(
+        &base,
+        "passive above 0.5 rad stiffness 0.02 N m/rad curvature 10 rad^-1",
+    );
+    let d = run(&base, simulated(&truth, "theta", 25));
+    adopts(
+        &d,
+        &["nonlinear_passive_stiffness"],
+        &[("th_p_pivot", 0.5), ("k_p_pivot", 0.02)],
+        SIGMA,
+    );
+}
+
+#[test]
+fn two_effects_at_once_friction_and_sensor_offset() {
+    let base = model_text("pendulum.msk");
+    let truth = format!(
+        "{}\nsensor theta_s = theta offset 3 deg\n",
+        with_joint_item(&base, "friction 1e-3 N m")
+    );
+    let d = run(&base, simulated(&truth, "theta_s", 26));
+    adopts(
+        &d,
+        &["coulomb_friction", "sensor_offset"],
+        &[("mu_pivot", 1e-3), ("theta_offset", 3f64.to_radians())],
+        SIGMA,
+    );
+}
+
+/// Elbow trials of subject P2 (2 s, 2 mrad noise) simulated from `truth`
+/// reading `output`, diagnosed with the declared elbow model.
+fn elbow_case(truth: &str, output: &str, exps: &[&str], seed: u64) -> Diagnosis {
+    let sigma = 2e-3;
+    let specs: Vec<TrialSpec> = exps
+        .iter()
+        .enumerate()
+        .map(|(k, e)| TrialSpec {
+            label: e.to_string(),
+            table: simulated_as(
+                truth,
+                Some("P2"),
+                e,
+                output,
+                "theta",
+                2.0,
+                seed + k as u64,
+                sigma,
+            ),
+            units: vec![],
+            experiment: Some(e.to_string()),
+            sets: vec![],
+        })
+        .collect();
+    let opts = DiagnoseOptions {
+        fit: FitOptions {
+            subject: Some("P2".into()),
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    diagnose(
+        &Session::from_text("models/elbow.msk", model_text("elbow.msk")).unwrap(),
+        &specs,
+        &opts,
+    )
+    .unwrap_or_else(|e| panic!("{}", e.render()))
+}
+
+#[test]
+fn delayed_sensor_on_elbow_exp2_and_exp3_simulates_and_is_found() {
+    // The time_delay candidate on these trials once stopped with "the
+    // switches chatter": exp2 starts on the extension limit.
+    let truth = format!(
+        "{}\nsensor theta_s = theta delay 25 ms\n",
+        model_text("elbow.msk")
+    );
+    let d = elbow_case(&truth, "theta_s", &["exp2", "exp3"], 31);
+    for c in &d.candidates {
+        let note = c.note.as_deref().unwrap_or("");
+        assert!(!note.contains("refit failed"), "{}: {note}", c.effect);
+    }
+    adopts(&d, &["time_delay"], &[("theta_delay", 0.025)], 2e-3);
+}
+
+#[test]
+fn muscle_tone_found_on_two_elbow_trials() {
+    let truth = model_text("elbow.msk").replace(
+        "  contractile input F_ce1\n",
+        "  contractile input F_ce1\n  tone 2 N\n",
+    );
+    assert!(truth.contains("tone 2 N"));
+    let d = elbow_case(&truth, "theta", &["exp2", "exp3"], 41);
+    adopts(&d, &["muscle_tone"], &[("tone_biceps", 2.0)], 2e-3);
+}
+
+#[test]
+fn thesis_protocol_six_trials_seven_parameters_clean_gives_no_effect() {
+    // The bundled six trials (exp2 and exp3 with 0, 1 and 2 kg, from P2's
+    // values with 2 mrad noise) and the seven passive parameters declared
+    // as estimates: nothing is missing.
+    let specs: Vec<TrialSpec> = [
+        "exp2", "exp2_1kg", "exp2_2kg", "exp3", "exp3_1kg", "exp3_2kg",
+    ]
+    .iter()
+    .map(|e| {
+        let (table, units) = data::load(
+            &root().join(format!("models/data/elbow_P2_{e}.csv")),
+            &LoadOptions::default(),
+        )
+        .unwrap();
+        TrialSpec {
+            label: e.to_string(),
+            table,
+            units,
+            experiment: Some(e.to_string()),
+            sets: vec![],
+        }
+    })
+    .collect();
+    let opts = DiagnoseOptions {
+        fit: FitOptions {
+            subject: Some("P2".into()),
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    let text = model_text("elbow.msk");
+    let d = diagnose(
+        &Session::from_text("models/elbow.msk", text.clone()).unwrap(),
+        &specs,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(d.base.params.len(), 7, "{}", d.text());
+    assert_eq!(d.effect, None, "{}", d.text());
+    assert!(d.to_json()["effect"].is_null());
+    assert_eq!(d.augmented, text);
+    assert!(d.after.rmse <= 1.25 * 2e-3, "{}", d.text());
+    assert!(!d.exhausted, "{}", d.text());
 }

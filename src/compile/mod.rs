@@ -9,15 +9,19 @@
 // `!(x > 0.0)` is written on purpose: it refuses NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod continuity;
 pub mod contractile;
 pub mod lower;
+mod magnitude;
 mod mechanics;
 mod muscles;
 pub mod names;
 mod params;
+mod passive;
 mod recursive;
 mod sanity;
 pub mod session;
+mod wrapping;
 
 pub use mechanics::{Form, RECURSIVE_FROM};
 
@@ -208,6 +212,8 @@ pub(crate) struct Ctx<'a> {
     pub elastic: Vec<NodeId>,
     /// Muscle-path geometry for `sanity` to check over the ranges.
     pub geometry: Vec<sanity::GeomCheck>,
+    /// Muscle lengths and moment arms for `continuity` to sweep for jumps.
+    pub paths: Vec<sanity::PathCheck>,
     /// Sensors being lowered (a sensor may not read itself).
     pub pending_dynamic: HashSet<String>,
 
@@ -253,6 +259,7 @@ impl<'a> Ctx<'a> {
             duration: None,
             duration_expr: None,
             geometry: Vec::new(),
+            paths: Vec::new(),
             elastic: Vec::new(),
             name_kinds: HashMap::new(),
             chain: 0,
@@ -294,6 +301,7 @@ impl<'a> Ctx<'a> {
             return Ok(());
         }
         self.check_other_subjects();
+        self.warn_absurd_magnitudes();
         self.build_gravity();
         self.build_tree();
         if self.has_errors() {
@@ -301,6 +309,7 @@ impl<'a> Ctx<'a> {
         }
         self.build_bodies();
         self.build_joint_torques();
+        self.build_passive_torques();
         self.build_muscles();
         self.build_torque_inputs();
         if self.has_errors() {
@@ -308,6 +317,7 @@ impl<'a> Ctx<'a> {
         }
         self.build_equations();
         self.build_outputs();
+        self.check_unused_lets();
         self.apply_start_overrides();
         self.apply_input_overrides();
         if self.has_errors() {

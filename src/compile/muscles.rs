@@ -8,13 +8,11 @@
 
 use super::Ctx;
 use super::lower::{Binding, Scope};
-use super::sanity::GeomCheck;
 use crate::diag::Diagnostic;
-use crate::ir::expr::{Func, Node, NodeId};
+use crate::ir::expr::{Node, NodeId};
 use crate::ir::{Input, InputKind, State, StateKind, Switch};
 use crate::syntax::ast::*;
 use crate::units::{Dim, Unit};
-use std::collections::HashMap;
 
 const SPRING: Dim = Dim::new(1, 0, -2, 0);
 const DAMPER: Dim = Dim::new(1, 0, -1, 0);
@@ -25,336 +23,6 @@ impl Ctx<'_> {
         for m in &f.muscles {
             self.build_muscle(m);
         }
-    }
-
-    /// A point on a segment, in the coordinates of the path's reference frame.
-    fn seg_point(&mut self, seg: &Ident, at: &Point, frame: &str) -> Option<(NodeId, NodeId)> {
-        if !self.mech.frames.contains_key(&seg.name) {
-            let hint = super::names::closest(
-                &seg.name,
-                self.file.segments.iter().map(|s| s.name.name.as_str()),
-            );
-            let mut d = Diagnostic::error(format!("unknown segment `{}`", seg.name)).at(seg.span);
-            if let Some(h) = hint {
-                d = d.help(format!("did you mean `{h}`?"));
-            }
-            self.push(d);
-            return None;
-        }
-        let (u, v) = self.point(at);
-        let pose = self.pose_in(&seg.name, frame);
-        Some(self.apply(pose, u, v))
-    }
-
-    fn check(&mut self, expr: NodeId, message: String, span: Span, help: &str) {
-        self.geometry.push(GeomCheck {
-            expr,
-            message,
-            span,
-            help: help.to_string(),
-        });
-    }
-
-    /// Length of the whole path.
-    fn path_length(&mut self, m: &Muscle) -> Option<NodeId> {
-        let name = &m.name.name;
-        let Some(PathNode::Point { segment, at, .. }) = m.path.first() else {
-            let span = m.path_span.unwrap_or(m.name.span);
-            let d = if m.path.is_empty() {
-                Diagnostic::error(format!("muscle `{name}` has no path"))
-                    .at(m.name.span)
-                    .help("add `path SEGMENT at D -> SEGMENT at D`")
-            } else {
-                Diagnostic::error("a path must start at a point on a segment").at(span)
-            };
-            self.push(d);
-            return None;
-        };
-        // Everything is computed in the frame of the first point's segment:
-        // lengths and angles are frame-invariant, and only relative joint
-        // angles then appear (cheaper, simpler equations).
-        let frame_name = segment.name.clone();
-        let frame = frame_name.as_str();
-        let mut prev = self.seg_point(segment, at, frame)?;
-        let mut total = self.dag.constant(0.0);
-        let mut i = 1;
-        while i < m.path.len() {
-            match &m.path[i] {
-                PathNode::Point { segment, at, .. } => {
-                    let p = self.seg_point(segment, at, frame)?;
-                    let d = self.distance(prev, p);
-                    total = self.dag.add(total, d);
-                    prev = p;
-                    i += 1;
-                }
-                PathNode::Wrap {
-                    joint,
-                    radius,
-                    dir,
-                    span,
-                } => {
-                    let Some(ji) = self
-                        .file
-                        .joints
-                        .iter()
-                        .position(|j| j.name.name == joint.name)
-                    else {
-                        let hint = super::names::closest(
-                            &joint.name,
-                            self.file.joints.iter().map(|j| j.name.name.as_str()),
-                        );
-                        let mut d = Diagnostic::error(format!("unknown joint `{}`", joint.name))
-                            .at(joint.span);
-                        if let Some(h) = hint {
-                            d = d.help(format!("did you mean `{h}`?"));
-                        }
-                        self.push(d);
-                        return None;
-                    };
-                    if self.file.joints[ji].kind != JointKind::Hinge {
-                        self.push(
-                            Diagnostic::error("a path can only wrap around a hinge joint")
-                                .at(joint.span),
-                        );
-                        return None;
-                    }
-                    let (r, rv) = self.lower_value(radius, Dim::LENGTH, "a wrapping radius")?;
-                    if !(rv > 0.0) {
-                        self.push(
-                            Diagnostic::error("a wrapping radius must be positive").at(radius.span),
-                        );
-                        return None;
-                    }
-                    let g = self.mech.joints[ji].clone();
-                    let sigma = if *dir == WrapDir::Ccw { 1.0 } else { -1.0 };
-                    let jp = self.pose_in(&g.parent, frame);
-                    let (cx, cy) = self.apply(jp, g.pu, g.pv);
-                    let px = self.dag.sub(prev.0, cx);
-                    let py = self.dag.sub(prev.1, cy);
-                    let dp = self.norm(px, py);
-                    let tp = self.tangent(dp, r);
-                    let ap = self.dag.div(r, dp);
-                    let ap = self.dag.func(Func::Acos, ap);
-                    // Outside by more than rounding: a point on the circle is
-                    // degenerate (no tangent), however the sum rounds.
-                    let tol = self.dag.constant(1.0 + 1e-9);
-                    let r_tol = self.dag.mul(r, tol);
-                    let out = self.dag.sub(dp, r_tol);
-                    self.check(
-                        out,
-                        format!("the path of `{name}` starts inside the wrapping circle around `{}`", joint.name),
-                        *span,
-                        "a wrap needs its origin outside the arc: make the radius smaller than the origin's distance from the joint",
-                    );
-                    let Some(next) = m.path.get(i + 1) else {
-                        self.push(
-                            Diagnostic::error(
-                                "a wrap must be followed by a point or `SEGMENT on arc ...`",
-                            )
-                            .at(*span),
-                        );
-                        return None;
-                    };
-                    match next {
-                        PathNode::Point {
-                            segment,
-                            at,
-                            span: nspan,
-                        } => {
-                            let q = self.seg_point(segment, at, frame)?;
-                            let qx = self.dag.sub(q.0, cx);
-                            let qy = self.dag.sub(q.1, cy);
-                            let dq = self.norm(qx, qy);
-                            let tq = self.tangent(dq, r);
-                            let aq = self.dag.div(r, dq);
-                            let aq = self.dag.func(Func::Acos, aq);
-                            let out_q = self.dag.sub(dq, r_tol);
-                            self.check(
-                                out_q,
-                                format!("the insertion of `{name}` lies on or inside the wrapping circle around `{}`", joint.name),
-                                *nspan,
-                                "this geometry is degenerate (OpenSim returns NaN, MuJoCo a wrong length); if the path is attached to the arc, write `SEGMENT on arc straight at COORD = VALUE`",
-                            );
-                            let a = self.dag.mul(px, qy);
-                            let b = self.dag.mul(py, qx);
-                            let cross = self.dag.sub(a, b);
-                            let a = self.dag.mul(px, qx);
-                            let b = self.dag.mul(py, qy);
-                            let dot = self.dag.add(a, b);
-                            let s = self.dag.constant(sigma);
-                            let scross = self.dag.mul(s, cross);
-                            let span_angle = self.dag.atan2(scross, dot);
-                            let abs_span = self.dag.func(Func::Abs, span_angle);
-                            let pi = self.dag.constant(std::f64::consts::PI - 1e-6);
-                            let half = self.dag.sub(pi, abs_span);
-                            self.check(
-                                half,
-                                format!("the path of `{name}` would wrap more than half of the circle around `{}`", joint.name),
-                                *span,
-                                "split the wrap with a via point, or check the wrap direction (cw/ccw)",
-                            );
-                            let gaps = self.dag.add(ap, aq);
-                            let delta = self.dag.sub(span_angle, gaps);
-                            let sw = self.add_switch(Switch {
-                                name: format!("{name}.wrapped"),
-                                zero_crossing: delta,
-                                guard: None,
-                                init_only: false,
-                                description: format!(
-                                    "the path of `{name}` touches the circle around `{}`",
-                                    joint.name
-                                ),
-                            });
-                            let arc = self.dag.mul(r, delta);
-                            let t = self.dag.add(tp, tq);
-                            let wrapped = self.dag.add(t, arc);
-                            let straight = self.distance(prev, q);
-                            let l = self.dag.select(sw, wrapped, straight);
-                            total = self.dag.add(total, l);
-                            prev = q;
-                            i += 2;
-                        }
-                        PathNode::ArcEnd {
-                            segment,
-                            coordinate,
-                            at,
-                            span: aspan,
-                        } => {
-                            if i + 2 != m.path.len() {
-                                self.push(
-                                    Diagnostic::error("a path attached to an arc must end there")
-                                        .at(*aspan),
-                                );
-                                return None;
-                            }
-                            if !self.mech.frames.contains_key(&segment.name) {
-                                self.push(
-                                    Diagnostic::error(format!(
-                                        "unknown segment `{}`",
-                                        segment.name
-                                    ))
-                                    .at(segment.span),
-                                );
-                                return None;
-                            }
-                            let arc_angle = self.pose_in(&segment.name, frame).angle;
-                            if segment.name != g.child && segment.name != g.parent {
-                                self.push(
-                                    Diagnostic::error(format!(
-                                        "the arc around `{}` belongs to one of its two segments",
-                                        joint.name
-                                    ))
-                                    .at(segment.span),
-                                );
-                                return None;
-                            }
-                            let Some(ci) =
-                                self.coords.iter().position(|c| c.name == coordinate.name)
-                            else {
-                                self.push(
-                                    Diagnostic::error(format!("`{}` is not a coordinate", coordinate.name))
-                                        .at(coordinate.span)
-                                        .help("name the coordinate at which the path is straight, e.g. `straight at theta = 180 deg`"),
-                                );
-                                return None;
-                            };
-                            let cdim = if self.file.joints[self.coords[ci].joint].kind
-                                == JointKind::Hinge
-                            {
-                                Dim::ANGLE
-                            } else {
-                                Dim::LENGTH
-                            };
-                            let (qref, _) = self.lower_value(
-                                at,
-                                cdim,
-                                "the coordinate at which the arc is empty",
-                            )?;
-                            let mut map = HashMap::new();
-                            map.insert(Node::State(ci as u32), qref);
-                            let refs = self.dag.substitute(&[arc_angle, px, py, ap], &map);
-                            let (phi_r, px_r, py_r, ap_r) = (refs[0], refs[1], refs[2], refs[3]);
-                            let dphi = self.dag.sub(arc_angle, phi_r);
-                            // Rotation of the origin's direction since the
-                            // reference (none when it is fixed to the joint's frame).
-                            let dpsi = if px_r == px && py_r == py {
-                                self.dag.constant(0.0)
-                            } else {
-                                let a = self.dag.mul(px_r, py);
-                                let b = self.dag.mul(py_r, px);
-                                let cr = self.dag.sub(a, b);
-                                let a = self.dag.mul(px_r, px);
-                                let b = self.dag.mul(py_r, py);
-                                let dt = self.dag.add(a, b);
-                                self.dag.atan2(cr, dt)
-                            };
-                            let turn = self.dag.sub(dphi, dpsi);
-                            let s = self.dag.constant(sigma);
-                            let turn = self.dag.mul(s, turn);
-                            let dap = self.dag.sub(ap, ap_r);
-                            let delta = self.dag.sub(turn, dap);
-                            let tol = self.dag.constant(1e-9);
-                            let chk = self.dag.add(delta, tol);
-                            self.check(
-                                chk,
-                                format!(
-                                    "the path of `{name}` would unwind past its attachment on the arc (it is straight at {} and wraps {})",
-                                    self.src.text.get(at.span.start..at.span.end).unwrap_or("?"),
-                                    if sigma > 0.0 { "counter-clockwise" } else { "clockwise" }
-                                ),
-                                *aspan,
-                                "check the wrap direction (cw/ccw), the reference angle, or narrow the joint's `range`",
-                            );
-                            let arc = self.dag.mul(r, delta);
-                            let l = self.dag.add(tp, arc);
-                            total = self.dag.add(total, l);
-                            i += 2;
-                        }
-                        PathNode::Wrap { span, .. } => {
-                            self.push(
-                                Diagnostic::error(
-                                    "two wraps in a row need a via point between them",
-                                )
-                                .at(*span),
-                            );
-                            return None;
-                        }
-                    }
-                }
-                PathNode::ArcEnd { span, .. } => {
-                    self.push(Diagnostic::error("`on arc` must follow a `wrap`").at(*span));
-                    return None;
-                }
-            }
-        }
-        if m.path.len() < 2 {
-            self.push(
-                Diagnostic::error(format!("the path of `{name}` needs at least two points"))
-                    .at(m.path_span.unwrap_or(m.name.span)),
-            );
-            return None;
-        }
-        Some(total)
-    }
-
-    fn distance(&mut self, a: (NodeId, NodeId), b: (NodeId, NodeId)) -> NodeId {
-        let dx = self.dag.sub(b.0, a.0);
-        let dy = self.dag.sub(b.1, a.1);
-        self.norm(dx, dy)
-    }
-
-    fn norm(&mut self, x: NodeId, y: NodeId) -> NodeId {
-        let a = self.dag.powi(x, 2);
-        let b = self.dag.powi(y, 2);
-        let s = self.dag.add(a, b);
-        self.dag.sqrt(s)
-    }
-
-    fn tangent(&mut self, d: NodeId, r: NodeId) -> NodeId {
-        let d2 = self.dag.powi(d, 2);
-        let r2 = self.dag.powi(r, 2);
-        let s = self.dag.sub(d2, r2);
-        self.dag.sqrt(s)
     }
 
     fn param_or(
@@ -469,6 +137,16 @@ impl Ctx<'_> {
                 }
             }
             None => zero,
+        };
+        // Resting tone: a constant contractile force.
+        let f_ce = match &m.tone {
+            Some(te) => {
+                let Some((tone, _)) = self.lower_value(te, Dim::FORCE, "a muscle tone") else {
+                    return;
+                };
+                self.dag.add(f_ce, tone)
+            }
+            None => f_ce,
         };
         let ldot = self.rate(l);
         if let Some(c) = &m.contractile
@@ -720,6 +398,15 @@ impl Ctx<'_> {
         // Generalized force and per-coordinate moment arms.
         let grad = self.gradient_q(l);
         let n = self.mech.dof;
+        if grad.iter().all(|g| self.dag.as_const(*g) == Some(0.0)) {
+            self.push(
+                Diagnostic::warning(format!("muscle `{name}` spans no joint: its length never changes, so it exerts no torque"))
+                    .at(m.path_span.unwrap_or(m.name.span))
+                    .help("attach its origin and insertion to segments on either side of a joint"),
+            );
+        }
+        let arms: Vec<NodeId> = grad.iter().map(|g| self.dag.neg(*g)).collect();
+        self.check_continuity(m, l, arms);
         for (i, gi) in grad.iter().enumerate() {
             let t = self.dag.mul(force, *gi);
             self.forces[i] = self.dag.sub(self.forces[i], t);
