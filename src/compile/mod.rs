@@ -26,7 +26,7 @@ mod wrapping;
 pub use mechanics::{Form, RECURSIVE_FROM};
 
 use crate::diag::{Diagnostic, Error, Result, Source};
-use crate::ir::expr::{Dag, Leaves, NodeId};
+use crate::ir::expr::{Dag, NodeId};
 use crate::ir::{Dynamics, Friction, Input, Model, Param, Quantity, State, Switch};
 use crate::syntax::{self, ast::*};
 use crate::units::Dim;
@@ -276,17 +276,13 @@ impl<'a> Ctx<'a> {
 
     /// Evaluates a parameter-only node with the current parameter values.
     pub fn eval_static(&self, n: NodeId) -> f64 {
-        let p: Vec<f64> = self.params.iter().map(|p| p.value).collect();
-        self.dag.eval(
-            n,
-            &Leaves {
-                params: &p,
-                states: &[],
-                inputs: &[],
-                time: 0.0,
-                modes: &[],
-            },
-        )
+        let value = |i: u32| {
+            self.params
+                .get(i as usize)
+                .map(|p| p.value)
+                .unwrap_or(f64::NAN)
+        };
+        self.dag.eval_static(n, &value)
     }
 
     fn run(&mut self, opts: &Options) -> Result<()> {

@@ -1033,12 +1033,50 @@ impl Dag {
 
     /// Direct evaluation of one node (slow; for checks, not simulation).
     pub fn eval(&self, e: NodeId, leaves: &Leaves) -> f64 {
-        let mut v = vec![0.0; e.index() + 1];
-        let cone = self.cone(e);
-        for i in (0..=e.index()).filter(|&i| cone[i]) {
-            v[i] = self.eval_node(self.nodes[i], &v, leaves);
+        let at = |i: u32| leaves.params.get(i as usize).copied().unwrap_or(f64::NAN);
+        self.eval_cone(e, leaves, &at)
+    }
+
+    /// As [`Dag::eval`] of a static expression (no state, input, time or
+    /// mode), its parameters' values given one by one: a check evaluates
+    /// one such expression per parameter, and copying every value each
+    /// time would make it quadratic in the number of parameters.
+    pub fn eval_static(&self, e: NodeId, param: &dyn Fn(u32) -> f64) -> f64 {
+        let leaves = Leaves {
+            params: &[],
+            states: &[],
+            inputs: &[],
+            time: 0.0,
+            modes: &[],
+        };
+        self.eval_cone(e, &leaves, param)
+    }
+
+    /// Evaluates only e's cone, found by a depth-first walk, so that the
+    /// cost follows the expression and not the size of the DAG. Children
+    /// have lower indices than their parents, so index order is an order
+    /// of evaluation.
+    fn eval_cone(&self, e: NodeId, leaves: &Leaves, param: &dyn Fn(u32) -> f64) -> f64 {
+        let mut cone: Vec<usize> = Vec::new();
+        let mut seen: HashMap<usize, f64> = HashMap::new();
+        let mut stack = vec![e];
+        while let Some(id) = stack.pop() {
+            if seen.insert(id.index(), 0.0).is_none() {
+                cone.push(id.index());
+                stack.extend(self.nodes[id.index()].children());
+            }
         }
-        v[e.index()]
+        cone.sort_unstable();
+        for i in cone {
+            let x = self.eval_node(
+                self.nodes[i],
+                &|id: NodeId| seen[&id.index()],
+                param,
+                leaves,
+            );
+            seen.insert(i, x);
+        }
+        seen[&e.index()]
     }
 
     /// Evaluates many nodes at once.
@@ -1051,17 +1089,23 @@ impl Dag {
             .unwrap_or(0);
         let mut v = vec![0.0; top];
         for i in 0..top {
-            v[i] = self.eval_node(self.nodes[i], &v, leaves);
+            let at = |p: u32| leaves.params.get(p as usize).copied().unwrap_or(f64::NAN);
+            v[i] = self.eval_node(self.nodes[i], &|id: NodeId| v[id.index()], &at, leaves);
         }
         es.iter().map(|e| v[e.index()]).collect()
     }
 
-    fn eval_node(&self, n: Node, v: &[f64], l: &Leaves) -> f64 {
-        let g = |id: NodeId| v[id.index()];
+    fn eval_node(
+        &self,
+        n: Node,
+        g: &dyn Fn(NodeId) -> f64,
+        param: &dyn Fn(u32) -> f64,
+        l: &Leaves,
+    ) -> f64 {
         let at = |s: &[f64], i: u32| s.get(i as usize).copied().unwrap_or(f64::NAN);
         match n {
             Node::Const(b) => f64::from_bits(b),
-            Node::Param(i) => at(l.params, i),
+            Node::Param(i) => param(i),
             Node::State(i) => at(l.states, i),
             Node::Input(i) => at(l.inputs, i),
             Node::Time => l.time,
