@@ -91,6 +91,34 @@ fn python() -> std::path::PathBuf {
         .unwrap_or_else(|| root.join(".venv/bin/python"))
 }
 
+/// sympy's chains with 9 and 12 unknowns run for many minutes (9: not
+/// finished after 11 CPU-minutes): each gets this long, then is stopped.
+const SYMPY_LIMIT: std::time::Duration = std::time::Duration::from_secs(300);
+
+/// Runs `cmd` to its end, or stops it after `limit`: its output when it
+/// finished in time and succeeded.
+fn within(mut cmd: Command, limit: std::time::Duration) -> Option<std::process::Output> {
+    let mut child = cmd
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .ok()?;
+    let t0 = Instant::now();
+    loop {
+        match child.try_wait().ok()? {
+            Some(_) => break,
+            None if t0.elapsed() > limit => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return None;
+            }
+            None => std::thread::sleep(std::time::Duration::from_millis(200)),
+        }
+    }
+    let out = child.wait_with_output().ok()?;
+    out.status.success().then_some(out)
+}
+
 /// The unknowns beyond the model's six, for 6, 9 and 12.
 fn chain_estimate(k: usize) -> Vec<String> {
     let extra = ["m1", "m2", "m3", "a1", "a2", "a3"];
@@ -121,12 +149,11 @@ fn chain(c: &mut Criterion) {
         let t0 = Instant::now();
         black_box(analyse_path(&path, &opts).expect("analysis"));
         let ours = t0.elapsed().as_secs_f64();
-        let out = Command::new(python())
-            .arg(root.join("tests/python/ident_sympy.py"))
+        let mut cmd = Command::new(python());
+        cmd.arg(root.join("tests/python/ident_sympy.py"))
             .arg("--chain")
-            .arg(k.to_string())
-            .output();
-        let theirs = out.ok().filter(|o| o.status.success()).and_then(|o| {
+            .arg(k.to_string());
+        let theirs = within(cmd, SYMPY_LIMIT).and_then(|o| {
             let v: serde_json::Value = serde_json::from_slice(&o.stdout).ok()?;
             v["seconds"][format!("chain3_{k}")].as_f64()
         });
@@ -138,8 +165,9 @@ fn chain(c: &mut Criterion) {
                 t / ours
             ),
             None => println!(
-                "ident chain3 {k} unknowns: msk {:.3} s; sympy not run ({} has no sympy)",
+                "ident chain3 {k} unknowns: msk {:.3} s; sympy gave no time within {} s ({} needs sympy)",
                 ours,
+                SYMPY_LIMIT.as_secs(),
                 python().display()
             ),
         }
