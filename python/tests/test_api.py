@@ -172,6 +172,13 @@ def test_progress_only_when_interactive_and_not_quiet(monkeypatch, capfd):
     from msk import _progress
 
     monkeypatch.setattr(_progress, "interactive", lambda: True)
+    # tqdm draws at most every 0.1 s; this fit may be over sooner, so every
+    # update is drawn here to see which ones arrive.
+    import functools
+
+    import tqdm
+
+    monkeypatch.setattr(tqdm, "tqdm", functools.partial(tqdm.tqdm, mininterval=0))
     m.fit(quiet=True, **kw)
     assert capfd.readouterr().err == ""
     shown = m.fit(quiet=False, **kw)
