@@ -612,3 +612,76 @@ fn value_too_large_in_si_units() {
         "t.msk:4:15",
     );
 }
+
+/// `ELBOW` with flexion declared to lower theta and one role for `tri`.
+fn elbow_with_role(role: &str) -> String {
+    let flexion = edit(
+        ELBOW,
+        "range 30 deg .. 170 deg",
+        "range 30 deg .. 170 deg\n  flexion decreases",
+    );
+    edit(
+        &flexion,
+        "damper 1 N s/m",
+        &format!("damper 1 N s/m\n  {role}"),
+    )
+}
+
+#[test]
+fn a_muscle_role_that_holds_over_the_range_compiles() {
+    // `tri` wraps the back of the elbow: it drives theta up, and flexion
+    // lowers theta, so it extends the elbow everywhere in 30..170 deg.
+    let text = elbow_with_role("extends elbow");
+    if let Err(e) = compile(&Source::new("t.msk", text.as_str()), &Options::default()) {
+        panic!("{}", e.render());
+    }
+}
+
+#[test]
+fn a_muscle_declared_to_flex_that_extends_is_refused_with_the_angle() {
+    let e = error(&elbow_with_role("flexes elbow"));
+    expect(
+        &e,
+        "muscle `tri` is declared to flex `elbow`, but its moment arm about `theta` is +",
+        "t.msk:19:3",
+    );
+    assert!(e.message().contains("(it extends there)"), "{}", e.render());
+    assert!(e.message().contains("theta = 30.0 deg"), "{}", e.render());
+    assert!(help(&e).contains("other side of the joint centre"));
+}
+
+#[test]
+fn a_muscle_role_needs_the_joint_to_say_which_way_flexion_goes() {
+    let text = edit(ELBOW, "damper 1 N s/m", "damper 1 N s/m\n  extends elbow");
+    let e = error(&text);
+    expect(
+        &e,
+        "the joint does not say which way flexion goes",
+        "t.msk:18:3",
+    );
+    assert!(help(&e).contains("flexion decreases"), "{}", help(&e));
+}
+
+#[test]
+fn a_muscle_role_at_a_joint_the_model_lacks_is_refused() {
+    let e = error(&elbow_with_role("extends knee"));
+    expect(
+        &e,
+        "declared to extend `knee`, which is no joint",
+        "t.msk:19:11",
+    );
+}
+
+#[test]
+fn flexion_declared_twice_is_refused() {
+    let text = edit(
+        ELBOW,
+        "range 30 deg .. 170 deg",
+        "range 30 deg .. 170 deg\n  flexion decreases\n  flexion increases",
+    );
+    expect(
+        &error(&text),
+        "says twice which way flexion goes",
+        "t.msk:13:3",
+    );
+}

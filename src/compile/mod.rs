@@ -19,6 +19,7 @@ pub mod names;
 mod params;
 mod passive;
 mod recursive;
+mod roles;
 mod sanity;
 pub mod session;
 mod wrapping;

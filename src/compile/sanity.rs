@@ -410,6 +410,7 @@ impl Ctx<'_> {
         // Jumps only mean something where the geometry is valid.
         if !failed.contains(&true) {
             self.continuity();
+            self.check_roles();
         }
     }
 

@@ -262,6 +262,9 @@ pub struct Joint {
     pub spring: Option<(Expr, Expr)>,
     /// Exponential passive torques past a position.
     pub passive: Vec<Passive>,
+    /// `flexion increases|decreases`: true when flexing raises the
+    /// coordinate (muscle roles are checked against it).
+    pub flexion: Option<(bool, Span)>,
     pub span: Span,
 }
 
@@ -371,6 +374,16 @@ pub struct Muscle {
     pub contractile: Option<Contractile>,
     /// A constant contractile force (resting tone).
     pub tone: Option<Expr>,
+    /// What the muscle is declared to do at joints (`flexes elbow`).
+    pub roles: Vec<MuscleRole>,
+    pub span: Span,
+}
+
+/// `flexes JOINT` or `extends JOINT` in a muscle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MuscleRole {
+    pub flexes: bool,
+    pub joint: Ident,
     pub span: Span,
 }
 

@@ -620,6 +620,7 @@ impl Builder {
             torque: None,
             spring: None,
             passive: Vec::new(),
+            flexion: None,
             span: sp,
         };
         for c in it {
@@ -668,6 +669,22 @@ impl Builder {
                     let k = self.expr(si.next().expect("grammar: spring k"));
                     let rest = self.expr(si.next().expect("grammar: spring rest"));
                     j.spring = Some((k, rest));
+                }
+                Rule::flexion_item => {
+                    let increases = c
+                        .into_inner()
+                        .next()
+                        .is_some_and(|k| k.as_str() == "increases");
+                    if j.flexion.is_some() {
+                        self.errors.push(
+                            Diagnostic::error(format!(
+                                "joint `{}` says twice which way flexion goes",
+                                j.name.name
+                            ))
+                            .at(csp),
+                        );
+                    }
+                    j.flexion = Some((increases, csp));
                 }
                 Rule::passive_item => {
                     let mut pi = c.into_inner();
@@ -733,6 +750,7 @@ impl Builder {
             damper: None,
             contractile: None,
             tone: None,
+            roles: Vec::new(),
             span: sp,
         };
         for c in it {
@@ -773,6 +791,16 @@ impl Builder {
                 Rule::damper_item => m.damper = c.into_inner().next().map(|e| self.expr(e)),
                 Rule::contractile_item => m.contractile = Some(self.contractile(c)),
                 Rule::tone_item => m.tone = c.into_inner().next().map(|e| self.expr(e)),
+                Rule::role_item => {
+                    let mut ri = c.into_inner();
+                    let flexes = ri.next().is_some_and(|k| k.as_str() == "flexes");
+                    let joint = self.ident(ri.next().expect("grammar: role joint"));
+                    m.roles.push(MuscleRole {
+                        flexes,
+                        joint,
+                        span: csp,
+                    });
+                }
                 _ => {}
             }
         }
