@@ -131,7 +131,7 @@ pub fn fit_step(cx: &mut Ctx) -> Result<Outcome> {
         "Practical identifiability: every parameter is pinned down by the six trials.".to_string()
     } else {
         format!(
-            "Practical identifiability: the data do not pin down {} (a 95 % interval wider than a tenth of its range, or a near-singular direction of J^T J).",
+            "Practical identifiability: the data do not pin down {} (a 95 % interval wider than a tenth of its range or, for a magnitude bounded below by zero, than its value; or a near-singular direction of J^T J).",
             loose.join(", ")
         )
     });

@@ -76,6 +76,16 @@ fn unpinned(c: &Candidate, r: &FitResult) -> Option<String> {
                         p.name
                     )
                 }
+                // Within a tenth of its range, a magnitude is loose because
+                // its interval is wider than its value (fit's rule).
+                _ if (q.ci95[1] - q.ci95[0]) / 2.0
+                    < crate::fit::PINNED_SHARE * (p.upper - p.lower) =>
+                {
+                    format!(
+                        "`{}` is not pinned down: its 95 % interval {ci} {} is wider than its value",
+                        p.name, p.unit
+                    )
+                }
                 _ => format!(
                     "`{}` is not pinned down: its 95 % interval {ci} {} is wider than a tenth of its range [{}, {}]",
                     p.name,
