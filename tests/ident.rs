@@ -38,11 +38,7 @@ fn analyse(name: &str, experiments: &[&str], outputs: &[&str], estimate: &[&str]
 }
 
 fn verdicts(r: &Report) -> Vec<(String, &'static str)> {
-    r.verdicts
-        .params
-        .iter()
-        .map(|p| (p.name.clone(), p.verdict.as_str()))
-        .collect()
+    verdicts_of(&r.verdicts)
 }
 
 fn python() -> PathBuf {
@@ -80,22 +76,7 @@ fn sympy() -> &'static Value {
 
 /// Our verdicts equal the sympy computation's, parameter by parameter.
 fn assert_same_as_sympy(r: &Report, case: &str) {
-    let want = &sympy()[case];
-    let want = want.get("verdicts").unwrap_or(want);
-    let got = verdicts(r);
-    assert_eq!(
-        got.len(),
-        want.as_object().map(|o| o.len()).unwrap_or(0),
-        "{case}: {got:?} vs {want}"
-    );
-    for (name, v) in &got {
-        assert_eq!(
-            want[name.as_str()].as_str(),
-            Some(*v),
-            "{case}: `{name}` is {v} here, {} in sympy",
-            want[name.as_str()]
-        );
-    }
+    assert_analysis_as_sympy(&r.verdicts, case)
 }
 
 fn coefficient_strings(r: &Report) -> Vec<String> {

@@ -31,6 +31,27 @@ pub fn depends_on_time(model: &Model, root: NodeId) -> bool {
     false
 }
 
+/// A run of the experiment from `x0` at the nominal parameters, with its
+/// end time (the experiment's duration, else 1 s); None when it cannot
+/// start.
+fn experiment_run<'e>(
+    ev: &'e Evaluator,
+    params: &[f64],
+    x0: &[f64],
+    duration: Option<f64>,
+) -> Option<(Stepper<'e>, f64)> {
+    let st = Stepper::new(
+        ev,
+        Some(params),
+        0.0,
+        Some(x0.to_vec()),
+        Inputs::Model,
+        Method::default(),
+    )
+    .ok()?;
+    Some((st, duration.unwrap_or(1.0).max(1e-3)))
+}
+
 /// For switches on their surface at the operating point: the branch each
 /// enters first when the experiment runs from there (its inputs), by
 /// simulating at the nominal parameters. Switches the run never moves off
@@ -42,15 +63,7 @@ pub(crate) fn branches_entered(
     duration: Option<f64>,
     on_surface: &[usize],
 ) -> Vec<(usize, bool)> {
-    let t_end = duration.unwrap_or(1.0).max(1e-3);
-    let Ok(mut st) = Stepper::new(
-        ev,
-        Some(params),
-        0.0,
-        Some(x0.to_vec()),
-        Inputs::Model,
-        Method::default(),
-    ) else {
+    let Some((mut st, t_end)) = experiment_run(ev, params, x0, duration) else {
         return Vec::new();
     };
     let mut found: Vec<(usize, bool)> = Vec::new();
@@ -276,15 +289,7 @@ pub(crate) fn sides_visited(
     duration: Option<f64>,
     on_surface: &[usize],
 ) -> Vec<SideVisit> {
-    let t_end = duration.unwrap_or(1.0).max(1e-3);
-    let Ok(mut st) = Stepper::new(
-        ev,
-        Some(params),
-        0.0,
-        Some(x0.to_vec()),
-        Inputs::Model,
-        Method::default(),
-    ) else {
+    let Some((mut st, t_end)) = experiment_run(ev, params, x0, duration) else {
         return Vec::new();
     };
     let mut ws = ev.workspace_with(params);
