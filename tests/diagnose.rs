@@ -762,16 +762,33 @@ fn joint_limit_found() {
 
 #[test]
 fn nonlinear_passive_stiffness_found() {
+    // Riener and Edrich's picture of a limb at rest away from where gravity
+    // alone would hang it: the bar released at 43 deg falls into an
+    // exponential passive torque below 0.6 rad and swings about 23 deg
+    // instead of about 0 deg (the declared model swings to -43 deg).
     let base = model_text("pendulum.msk");
     let truth = with_joint_item(
         &base,
-        "passive above 0.5 rad stiffness 0.02 N m/rad curvature 10 rad^-1",
+        "passive below 0.6 rad stiffness 0.1 N m/rad curvature 10 rad^-1",
     );
-    let d = run(&base, simulated(&truth, "theta", 25));
+    let table = simulated(&truth, "theta", 25);
+    let theta = &table.columns[0];
+    let lo = theta.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = theta.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        0.5 * (lo + hi) > 20f64.to_radians() && lo > 0.2,
+        "{lo} {hi}"
+    );
+    let d = run(&base, table);
+    // The effect's stiffness is estimated at the deepest measured angle:
+    // 0.1 N m/rad at 0.6 rad grows as exp(10 (0.6 rad - lo)) down there.
     adopts(
         &d,
         &["nonlinear_passive_stiffness"],
-        &[("th_p_pivot", 0.5), ("k_p_pivot", 0.02)],
+        &[
+            ("th_p_pivot", 0.6),
+            ("k_p_pivot", 0.1 * (10.0 * (0.6 - lo)).exp()),
+        ],
         SIGMA,
     );
 }

@@ -589,21 +589,42 @@ fn stiffness_effects(
     for (side, at) in [("above", m.hi - 0.25 * span), ("below", m.lo + 0.25 * span)] {
         let (lo, hi) = (m.lo, m.hi);
         if j.passive.is_empty() {
-            let th = e.param(&format!("th_p_{jn}"), "deg", deg, lo, hi, at, None);
+            let th = e.param(
+                &format!("th_p_{jn}"),
+                "deg",
+                deg,
+                lo,
+                hi,
+                0.5 * (lo + hi),
+                None,
+            );
+            // Estimated: the stiffness at the deepest measured angle (a
+            // torque up to ten times gravity's there), not at the position:
+            // the torque the data see grows as K exp(C d), so a stiffness
+            // at the position trades off exponentially against it (a
+            // curved valley, correlation 0.9999, that LM crawls along),
+            // while the one at the measured extreme is nearly orthogonal
+            // to the position.
             let k = e.param(
                 &format!("k_p_{jn}"),
                 "N m/rad",
                 1.0,
                 0.0,
-                10.0 * tau,
-                0.1 * tau,
+                10.0 * PASSIVE_CURVATURE * tau,
+                0.1 * PASSIVE_CURVATURE * tau,
                 Some(0.0),
             );
+            let (sign, extreme) = if side == "above" { ("", hi) } else { ("-", lo) };
+            let shift = if extreme < 0.0 {
+                format!("+ {:.6} rad", -extreme)
+            } else {
+                format!("- {extreme:.6} rad")
+            };
             let item = format!(
-                "passive {side} {} stiffness {} curvature {PASSIVE_CURVATURE} rad^-1",
-                th.name, k.name
+                "passive {side} {} stiffness {} * exp({sign}{PASSIVE_CURVATURE} rad^-1 * ({} {shift})) curvature {PASSIVE_CURVATURE} rad^-1",
+                th.name, k.name, th.name
             );
-            let d = "an exponential passive torque (curvature fixed)";
+            let d = "an exponential passive torque (curvature fixed; its stiffness estimated at the deepest measured angle)";
             add(
                 e,
                 "nonlinear_passive_stiffness",

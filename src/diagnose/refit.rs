@@ -77,8 +77,13 @@ impl Ctx<'_> {
 
     /// Fits `text` (estimating `extra` besides the declared estimates).
     /// With a prior fit, the starts are its estimates with each new
-    /// parameter at its guess and at a tenth of it (a large dry friction
-    /// can stop the swing in the wrong place), then the global search;
+    /// magnitude at its guess, at a tenth of it (a large dry friction can
+    /// stop the swing in the wrong place) and switched off (the prior fit
+    /// itself, from which LM grows the effect along its gradient: an effect
+    /// that changes the motion qualitatively, as a passive torque that
+    /// holds the limb tens of degrees from where gravity would, is reached
+    /// that way when a guess overshoots into another basin), then the
+    /// global search;
     /// `global` false keeps to those two starts (a screening refit).
     pub fn fit(
         &self,
@@ -102,8 +107,13 @@ impl Ctx<'_> {
                         })
                         .collect()
                 };
-                let (a, b) = (seed(1.0), seed(0.1));
-                if a == b { vec![a] } else { vec![a, b] }
+                let mut out: Vec<Vec<f64>> = Vec::new();
+                for s in [seed(1.0), seed(0.1), seed(0.0)] {
+                    if !out.contains(&s) {
+                        out.push(s);
+                    }
+                }
+                out
             }
             None => match &self.opts.fit.seeds {
                 Seeds::List(l) => l.clone(),
