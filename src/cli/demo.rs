@@ -226,58 +226,77 @@ fn plural(n: usize, one: &str, many: &str) -> String {
     format!("{n} {}", if n == 1 { one } else { many })
 }
 
+/// One subject compiled alone and with each experiment: its first error
+/// and its warnings (each once).
+struct Checked {
+    name: String,
+    error: Option<Error>,
+    warnings: Vec<Diagnostic>,
+}
+
 /// Step 1: every subject against every experiment, as `msk check` does.
 fn check_step(cx: &mut Ctx) -> Result<Outcome> {
     let first = cx.session.compile(&Options::default())?;
     let subjects = first.subjects.clone();
     let mut experiments: Vec<Option<String>> = vec![None];
     experiments.extend(first.experiments.iter().cloned().map(Some));
+    let checked: Vec<Checked> = subjects
+        .iter()
+        .map(|s| check_subject(cx, s, &experiments))
+        .collect();
+    let common = common_warnings(&checked);
+    let mut sec = Section::new("Check");
+    sec.text(check_intro(cx, &first, subjects.len()));
+    check_results(cx, &mut sec, &checked, &common);
+    let summary = check_summary(&checked, &subjects, &common);
+    // The section shows the errors; the step still fails.
+    let error = checked.into_iter().find_map(|c| c.error);
+    Ok(Outcome {
+        section: sec,
+        summary,
+        error,
+    })
+}
 
-    struct Checked {
-        name: String,
-        error: Option<Error>,
-        warnings: Vec<Diagnostic>,
-    }
-    let mut checked = Vec::new();
-    for s in &subjects {
-        let mut c = Checked {
-            name: s.clone(),
-            error: None,
-            warnings: Vec::new(),
+fn check_subject(cx: &mut Ctx, s: &str, experiments: &[Option<String>]) -> Checked {
+    let mut c = Checked {
+        name: s.to_string(),
+        error: None,
+        warnings: Vec::new(),
+    };
+    for e in experiments {
+        let opts = Options {
+            subject: Some(s.to_string()),
+            experiment: e.clone(),
+            sets: vec![],
         };
-        for e in &experiments {
-            let opts = Options {
-                subject: Some(s.clone()),
-                experiment: e.clone(),
-                sets: vec![],
-            };
-            match cx.session.compile(&opts) {
-                Ok(comp) => {
-                    for w in comp.warnings.iter().cloned() {
-                        if !c.warnings.contains(&w) {
-                            c.warnings.push(w);
-                        }
+        match cx.session.compile(&opts) {
+            Ok(comp) => {
+                for w in comp.warnings.iter().cloned() {
+                    if !c.warnings.contains(&w) {
+                        c.warnings.push(w);
                     }
-                }
-                Err(err) => {
-                    let mut err = err;
-                    if let Some(e) = e {
-                        for d in err.diagnostics.iter_mut().filter(|d| d.is_error()) {
-                            d.message.push_str(&format!(" (experiment {e})"));
-                        }
-                    }
-                    c.error = Some(err);
-                    break;
                 }
             }
+            Err(mut err) => {
+                if let Some(e) = e {
+                    for d in err.diagnostics.iter_mut().filter(|d| d.is_error()) {
+                        d.message.push_str(&format!(" (experiment {e})"));
+                    }
+                }
+                c.error = Some(err);
+                break;
+            }
         }
-        checked.push(c);
     }
+    c
+}
 
-    // Warnings that every subject has (they come from the experiments or
-    // the shared structure) are shown once; the rest per subject.
+/// Warnings that every subject has (they come from the experiments or the
+/// shared structure): shown once, the rest per subject.
+fn common_warnings(checked: &[Checked]) -> Vec<Diagnostic> {
     let ok: Vec<&Checked> = checked.iter().filter(|c| c.error.is_none()).collect();
-    let common: Vec<Diagnostic> = match ok.first() {
+    match ok.first() {
         Some(f) if ok.len() > 1 => f
             .warnings
             .iter()
@@ -285,21 +304,22 @@ fn check_step(cx: &mut Ctx) -> Result<Outcome> {
             .cloned()
             .collect(),
         _ => Vec::new(),
-    };
+    }
+}
 
+fn check_intro(cx: &Ctx, first: &Compiled, n_subjects: usize) -> String {
     let md = &first.model;
     let n_est = md
         .params
         .iter()
         .filter(|p| matches!(p.role, crate::ir::Role::Estimated { .. }))
         .count();
-    let mut sec = Section::new("Check");
-    sec.text(format!(
+    format!(
         "`msk check models/elbow.msk`: model `{}` with {} and {}; {}, {}, {}, {} ({} to estimate) and {}. \
          Read from `{}`. Each subject was compiled alone and with each experiment, and checked for names, units and physical \
          sanity over the whole joint range.",
         md.name,
-        plural(subjects.len(), "subject", "subjects"),
+        plural(n_subjects, "subject", "subjects"),
         plural(first.experiments.len(), "experiment", "experiments"),
         plural(md.dynamics.dof, "coordinate", "coordinates"),
         plural(md.states.len(), "state", "states"),
@@ -308,11 +328,22 @@ fn check_step(cx: &mut Ctx) -> Result<Outcome> {
         n_est,
         plural(md.switches.len(), "switch", "switches"),
         cx.model_path.display(),
-    ));
+    )
+}
+
+/// The table of subjects, then the shared warnings, then each subject's
+/// error or own warnings.
+fn check_results(cx: &Ctx, sec: &mut Section, checked: &[Checked], common: &[Diagnostic]) {
+    let own = |c: &Checked| -> Vec<Diagnostic> {
+        c.warnings
+            .iter()
+            .filter(|w| !common.contains(w))
+            .cloned()
+            .collect()
+    };
     let rows = checked
         .iter()
         .map(|c| {
-            let own = c.warnings.iter().filter(|w| !common.contains(w)).count();
             let result = match &c.error {
                 None => "ok".to_string(),
                 Some(e) => format!("error: {}", e.message()),
@@ -320,7 +351,12 @@ fn check_step(cx: &mut Ctx) -> Result<Outcome> {
             let warnings = if c.error.is_some() {
                 "-".to_string()
             } else {
-                format!("{} ({own} for {} only)", c.warnings.len(), c.name)
+                format!(
+                    "{} ({} for {} only)",
+                    c.warnings.len(),
+                    own(c).len(),
+                    c.name
+                )
             };
             vec![c.name.clone(), result, warnings]
         })
@@ -334,20 +370,15 @@ fn check_step(cx: &mut Ctx) -> Result<Outcome> {
             "Warnings that every subject shares ({}):",
             common.len()
         ));
-        sec.code(render_all(Some(cx.session.source()), &common));
+        sec.code(render_all(Some(cx.session.source()), common));
     }
-    for c in &checked {
+    for c in checked {
         if let Some(e) = &c.error {
             sec.text(format!("Subject {} does not compile:", c.name));
             sec.code(e.render());
             continue;
         }
-        let own: Vec<Diagnostic> = c
-            .warnings
-            .iter()
-            .filter(|w| !common.contains(w))
-            .cloned()
-            .collect();
+        let own = own(c);
         if !own.is_empty() {
             sec.text(format!(
                 "Warnings for subject {} only ({}):",
@@ -357,41 +388,35 @@ fn check_step(cx: &mut Ctx) -> Result<Outcome> {
             sec.code(render_all(Some(cx.session.source()), &own));
         }
     }
+}
 
+fn check_summary(checked: &[Checked], subjects: &[String], common: &[Diagnostic]) -> String {
     let n_err = checked.iter().filter(|c| c.error.is_some()).count();
     let n_warn: usize = common.len()
         + checked
             .iter()
             .map(|c| c.warnings.iter().filter(|w| !common.contains(w)).count())
             .sum::<usize>();
-    let summary = if n_err == 0 {
-        format!(
+    if n_err == 0 {
+        return format!(
             "{} ok ({}), {}",
             plural(checked.len(), "subject", "subjects"),
             subjects.join(" "),
             plural(n_warn, "warning", "warnings")
-        )
-    } else {
-        let bad: Vec<&str> = checked
-            .iter()
-            .filter(|c| c.error.is_some())
-            .map(|c| c.name.as_str())
-            .collect();
-        format!(
-            "{} of {} subjects fail to compile ({}), {}",
-            n_err,
-            checked.len(),
-            bad.join(" "),
-            plural(n_warn, "warning", "warnings")
-        )
-    };
-    // The section shows the errors; the step still fails.
-    let error = checked.into_iter().find_map(|c| c.error);
-    Ok(Outcome {
-        section: sec,
-        summary,
-        error,
-    })
+        );
+    }
+    let bad: Vec<&str> = checked
+        .iter()
+        .filter(|c| c.error.is_some())
+        .map(|c| c.name.as_str())
+        .collect();
+    format!(
+        "{} of {} subjects fail to compile ({}), {}",
+        n_err,
+        checked.len(),
+        bad.join(" "),
+        plural(n_warn, "warning", "warnings")
+    )
 }
 
 fn compile_for(cx: &Ctx, experiment: Option<&str>) -> Result<Arc<Compiled>> {
@@ -447,10 +472,6 @@ fn fmt_deg(rad: f64) -> String {
 
 /// Step 3: the free-fall trials of thesis 5.3 for one subject.
 fn simulate_step(cx: &mut Ctx) -> Result<Outcome> {
-    let method = Method::Dopri5 {
-        rtol: RTOL,
-        atol: RTOL * 1e-2,
-    };
     let mut sec = Section::new("Simulate");
     sec.text(format!(
         "`msk simulate` of the thesis protocol (5.3) for subject {SUBJECT}: the forearm is released from rest in \
@@ -466,138 +487,18 @@ fn simulate_step(cx: &mut Ctx) -> Result<Outcome> {
     let mut runs = Vec::new();
     for exp in EXPERIMENTS {
         for load in LOADS_KG {
-            let name = run_name(exp, load);
-            let c = compile_for(cx, Some(&name))?;
-            let t_end = c.model.duration.unwrap_or(2.0);
-            let mut names = c.model.outputs.clone();
-            for need in ["theta", "biceps.force", "triceps.force"] {
-                if !names.iter().any(|n| n == need) {
-                    names.push(need.to_string());
-                }
+            let pr = simulate_run(cx, exp, load)?;
+            for w in &pr.run.warnings {
+                warnings.push(format!("{}: {w}", pr.name));
             }
-            let t0 = Instant::now();
-            let run = run_on_grid(&c.model, method, t_end, DT, &names)?;
-            let wall = t0.elapsed();
-            let csv = format!("sim/{name}.csv");
-            let path = cx.out.join(&csv);
-            let mut f = crate::outfile::Pending::create(&path)?;
-            sim::csv::write(&mut f, &names, &run.times, &run.rows)?;
-            f.commit()?;
-            for w in &run.warnings {
-                warnings.push(format!("{name}: {w}"));
-            }
-            let pr = ProtocolRun {
-                name: name.clone(),
-                experiment: exp.into(),
-                load_kg: load,
-                compiled: c,
-                names,
-                run,
-                wall,
-                csv,
-            };
-            let theta = pr.column("theta")?;
-            let c = &pr.compiled;
-            let alpha = param(c, "alpha").map(fmt_deg).unwrap_or_else(|| "-".into());
-            let m_load = param(c, "m_load")
-                .map(|v| format!("{v}"))
-                .unwrap_or_else(|| "-".into());
-            let (lo, hi) = theta
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
-                    (a.min(t), b.max(t))
-                });
-            let st = pr.run.stats;
-            table.push(vec![
-                format!("`{name}`"),
-                alpha,
-                m_load,
-                theta.first().copied().map(fmt_deg).unwrap_or_default(),
-                theta.last().copied().map(fmt_deg).unwrap_or_default(),
-                format!("{} .. {}", fmt_deg(lo), fmt_deg(hi)),
-                st.steps.to_string(),
-                st.rhs_evals.to_string(),
-                st.events.to_string(),
-                format!("{:.2}", wall.as_secs_f64() * 1e3),
-                format!("`{}`", pr.csv),
-            ]);
+            table.push(run_row(&pr)?);
             runs.push(pr);
         }
     }
-
-    // One figure of the angle per posture, then the muscle forces of exp3.
     for exp in EXPERIMENTS {
-        let mine: Vec<&ProtocolRun> = runs.iter().filter(|r| r.experiment == exp).collect();
-        let mut series = Vec::new();
-        for r in &mine {
-            let th = r.column("theta")?;
-            series.push(Series {
-                label: format!("{} kg", r.load_kg),
-                points: r
-                    .run
-                    .times
-                    .iter()
-                    .zip(&th)
-                    .map(|(&t, &y)| (t, y.to_degrees()))
-                    .collect(),
-            });
-        }
-        let first = mine
-            .first()
-            .ok_or_else(|| Error::msg(format!("{exp}: not simulated")))?;
-        let start = first.column("theta")?.first().copied().unwrap_or(f64::NAN);
-        let mut refs = vec![(180.0, "full extension".to_string())];
-        for (p, what) in [
-            ("th_ext", "soft extension limit"),
-            ("th_flx", "soft flexion limit"),
-        ] {
-            if let Some(v) = param(&first.compiled, p) {
-                refs.push((v.to_degrees(), format!("{what} ({p})")));
-            }
-        }
-        let panel = Panel {
-            title: format!(
-                "{exp} ({SUBJECT}): released at θ = {:.0}°",
-                start.to_degrees()
-            ),
-            x_label: "time (s)".into(),
-            y_label: "elbow angle θ (deg)".into(),
-            series,
-            refs,
-        };
-        let file = format!("plots/{exp}_theta.svg");
-        plot::write_svg(&cx.out.join(&file), &[panel])?;
-        sec.figure(
-            file,
-            format!("{exp}: elbow angle against time with 0, 1 and 2 kg in the hand (180 deg = full extension)."),
-        );
+        angle_figure(cx, &mut sec, &runs, exp)?;
     }
-    let exp3: Vec<&ProtocolRun> = runs.iter().filter(|r| r.experiment == "exp3").collect();
-    let mut panels = Vec::new();
-    for (muscle, what) in [("biceps", "flexor"), ("triceps", "extensor")] {
-        let mut series = Vec::new();
-        for r in &exp3 {
-            let f = r.column(&format!("{muscle}.force"))?;
-            series.push(Series {
-                label: format!("{} kg", r.load_kg),
-                points: r.run.times.iter().zip(&f).map(|(&t, &y)| (t, y)).collect(),
-            });
-        }
-        panels.push(Panel {
-            title: format!("exp3 ({SUBJECT}): {muscle} ({what}) passive force"),
-            x_label: "time (s)".into(),
-            y_label: format!("{muscle} force (N)"),
-            series,
-            refs: Vec::new(),
-        });
-    }
-    let file = "plots/exp3_forces.svg".to_string();
-    plot::write_svg(&cx.out.join(&file), &panels)?;
-    sec.figure(
-        file,
-        "exp3: passive tension of the biceps (top) and the triceps (bottom); zero while the muscle is slack.",
-    );
-
+    forces_figure(cx, &mut sec, &runs)?;
     sec.text(
         "What each run did: the posture and load the experiment set, the elbow angle at release, at the end \
          and its range, the integrator's accepted steps, right-hand-side evaluations and located events \
@@ -628,37 +529,8 @@ fn simulate_step(cx: &mut Ctx) -> Result<Outcome> {
         sec.text("Warnings from the simulations:");
         sec.list(warnings.clone());
     }
-    // Say what swinging past full extension means for this model.
-    let mut over: Vec<(f64, &str)> = Vec::new();
-    for r in &runs {
-        let max = r
-            .column("theta")?
-            .iter()
-            .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
-        if max > std::f64::consts::PI + 1e-9 {
-            over.push((max, &r.name));
-        }
-    }
-    if let Some(&(max, worst)) = over.iter().max_by(|a, b| a.0.total_cmp(&b.0)) {
-        let c = &runs[0].compiled;
-        let lim = match (param(c, "th_ext"), param(c, "k_lim")) {
-            (Some(th), Some(k)) => format!(
-                " The soft extension limit starts at `th_ext` = {:.0} deg with `k_lim` = {} N m/rad (thesis Table 5.3), \
-                 far too weak to stop a loaded forearm: 30 deg into it, it resists with {:.3} N m.",
-                th.to_degrees(),
-                crate::ir::print::fmt_num(k),
-                k * 30f64.to_radians()
-            ),
-            _ => String::new(),
-        };
-        sec.text(format!(
-            "{} of {} runs swing past full extension (180 deg), up to {:.1} deg in `{worst}`.{lim} Beyond 180 deg \
-             the model is outside the range its geometry was checked over (the triceps wraps an arc that is \
-             empty at full extension), so these parts of the curves are not physiological.",
-            over.len(),
-            runs.len(),
-            max.to_degrees()
-        ));
+    if let Some(text) = past_extension(&runs)? {
+        sec.text(text);
     }
     let total_ms: f64 = runs.iter().map(|r| r.wall.as_secs_f64() * 1e3).sum();
     let steps: u64 = runs.iter().map(|r| r.run.stats.steps).sum();
@@ -675,4 +547,183 @@ fn simulate_step(cx: &mut Ctx) -> Result<Outcome> {
         summary,
         error: None,
     })
+}
+
+/// One trial of the protocol simulated on the demo's grid, its CSV written.
+fn simulate_run(cx: &Ctx, exp: &str, load: u32) -> Result<ProtocolRun> {
+    let method = Method::Dopri5 {
+        rtol: RTOL,
+        atol: RTOL * 1e-2,
+    };
+    let name = run_name(exp, load);
+    let c = compile_for(cx, Some(&name))?;
+    let t_end = c.model.duration.unwrap_or(2.0);
+    let mut names = c.model.outputs.clone();
+    for need in ["theta", "biceps.force", "triceps.force"] {
+        if !names.iter().any(|n| n == need) {
+            names.push(need.to_string());
+        }
+    }
+    let t0 = Instant::now();
+    let run = run_on_grid(&c.model, method, t_end, DT, &names)?;
+    let wall = t0.elapsed();
+    let csv = format!("sim/{name}.csv");
+    let path = cx.out.join(&csv);
+    let mut f = crate::outfile::Pending::create(&path)?;
+    sim::csv::write(&mut f, &names, &run.times, &run.rows)?;
+    f.commit()?;
+    Ok(ProtocolRun {
+        name,
+        experiment: exp.into(),
+        load_kg: load,
+        compiled: c,
+        names,
+        run,
+        wall,
+        csv,
+    })
+}
+
+/// A run's row of the simulation table.
+fn run_row(pr: &ProtocolRun) -> Result<Vec<String>> {
+    let theta = pr.column("theta")?;
+    let c = &pr.compiled;
+    let alpha = param(c, "alpha").map(fmt_deg).unwrap_or_else(|| "-".into());
+    let m_load = param(c, "m_load")
+        .map(|v| format!("{v}"))
+        .unwrap_or_else(|| "-".into());
+    let (lo, hi) = theta
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+            (a.min(t), b.max(t))
+        });
+    let st = pr.run.stats;
+    Ok(vec![
+        format!("`{}`", pr.name),
+        alpha,
+        m_load,
+        theta.first().copied().map(fmt_deg).unwrap_or_default(),
+        theta.last().copied().map(fmt_deg).unwrap_or_default(),
+        format!("{} .. {}", fmt_deg(lo), fmt_deg(hi)),
+        st.steps.to_string(),
+        st.rhs_evals.to_string(),
+        st.events.to_string(),
+        format!("{:.2}", pr.wall.as_secs_f64() * 1e3),
+        format!("`{}`", pr.csv),
+    ])
+}
+
+/// The elbow angle of one posture's runs against time, with the limits.
+fn angle_figure(cx: &Ctx, sec: &mut Section, runs: &[ProtocolRun], exp: &str) -> Result<()> {
+    let mine: Vec<&ProtocolRun> = runs.iter().filter(|r| r.experiment == exp).collect();
+    let mut series = Vec::new();
+    for r in &mine {
+        let th = r.column("theta")?;
+        series.push(Series {
+            label: format!("{} kg", r.load_kg),
+            points: r
+                .run
+                .times
+                .iter()
+                .zip(&th)
+                .map(|(&t, &y)| (t, y.to_degrees()))
+                .collect(),
+        });
+    }
+    let first = mine
+        .first()
+        .ok_or_else(|| Error::msg(format!("{exp}: not simulated")))?;
+    let start = first.column("theta")?.first().copied().unwrap_or(f64::NAN);
+    let mut refs = vec![(180.0, "full extension".to_string())];
+    for (p, what) in [
+        ("th_ext", "soft extension limit"),
+        ("th_flx", "soft flexion limit"),
+    ] {
+        if let Some(v) = param(&first.compiled, p) {
+            refs.push((v.to_degrees(), format!("{what} ({p})")));
+        }
+    }
+    let panel = Panel {
+        title: format!(
+            "{exp} ({SUBJECT}): released at θ = {:.0}°",
+            start.to_degrees()
+        ),
+        x_label: "time (s)".into(),
+        y_label: "elbow angle θ (deg)".into(),
+        series,
+        refs,
+    };
+    let file = format!("plots/{exp}_theta.svg");
+    plot::write_svg(&cx.out.join(&file), &[panel])?;
+    sec.figure(
+        file,
+        format!("{exp}: elbow angle against time with 0, 1 and 2 kg in the hand (180 deg = full extension)."),
+    );
+    Ok(())
+}
+
+/// The passive muscle forces of the exp3 runs.
+fn forces_figure(cx: &Ctx, sec: &mut Section, runs: &[ProtocolRun]) -> Result<()> {
+    let exp3: Vec<&ProtocolRun> = runs.iter().filter(|r| r.experiment == "exp3").collect();
+    let mut panels = Vec::new();
+    for (muscle, what) in [("biceps", "flexor"), ("triceps", "extensor")] {
+        let mut series = Vec::new();
+        for r in &exp3 {
+            let f = r.column(&format!("{muscle}.force"))?;
+            series.push(Series {
+                label: format!("{} kg", r.load_kg),
+                points: r.run.times.iter().zip(&f).map(|(&t, &y)| (t, y)).collect(),
+            });
+        }
+        panels.push(Panel {
+            title: format!("exp3 ({SUBJECT}): {muscle} ({what}) passive force"),
+            x_label: "time (s)".into(),
+            y_label: format!("{muscle} force (N)"),
+            series,
+            refs: Vec::new(),
+        });
+    }
+    let file = "plots/exp3_forces.svg".to_string();
+    plot::write_svg(&cx.out.join(&file), &panels)?;
+    sec.figure(
+        file,
+        "exp3: passive tension of the biceps (top) and the triceps (bottom); zero while the muscle is slack.",
+    );
+    Ok(())
+}
+
+/// What swinging past full extension means for this model, when a run does.
+fn past_extension(runs: &[ProtocolRun]) -> Result<Option<String>> {
+    let mut over: Vec<(f64, &str)> = Vec::new();
+    for r in runs {
+        let max = r
+            .column("theta")?
+            .iter()
+            .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+        if max > std::f64::consts::PI + 1e-9 {
+            over.push((max, &r.name));
+        }
+    }
+    let Some(&(max, worst)) = over.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else {
+        return Ok(None);
+    };
+    let c = &runs[0].compiled;
+    let lim = match (param(c, "th_ext"), param(c, "k_lim")) {
+        (Some(th), Some(k)) => format!(
+            " The soft extension limit starts at `th_ext` = {:.0} deg with `k_lim` = {} N m/rad (thesis Table 5.3), \
+             far too weak to stop a loaded forearm: 30 deg into it, it resists with {:.3} N m.",
+            th.to_degrees(),
+            crate::ir::print::fmt_num(k),
+            k * 30f64.to_radians()
+        ),
+        _ => String::new(),
+    };
+    Ok(Some(format!(
+        "{} of {} runs swing past full extension (180 deg), up to {:.1} deg in `{worst}`.{lim} Beyond 180 deg \
+         the model is outside the range its geometry was checked over (the triceps wraps an arc that is \
+         empty at full extension), so these parts of the curves are not physiological.",
+        over.len(),
+        runs.len(),
+        max.to_degrees()
+    )))
 }

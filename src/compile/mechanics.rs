@@ -171,6 +171,26 @@ impl Ctx<'_> {
     /// Kinematic tree: frames of every segment, coordinates and their states.
     pub(super) fn build_tree(&mut self) {
         let f = self.file;
+        if !self.check_topology() {
+            return;
+        }
+        // A joint without a coordinate was reported with the names.
+        if self.has_errors() || f.joints.iter().any(|j| j.coordinate.is_none()) {
+            return;
+        }
+        let n = f.joints.len();
+        self.mech.dof = n;
+        self.coordinate_states();
+        self.forces = vec![self.dag.constant(0.0); n];
+        self.fixed_frames();
+        self.joint_frames();
+    }
+
+    /// Errors for a tree that cannot be built: no segments, no ground, an
+    /// unknown or self-connected segment, a segment moved twice or by
+    /// nothing. False when it cannot even be checked further.
+    fn check_topology(&mut self) -> bool {
+        let f = self.file;
         if f.segments.is_empty() {
             let span = f.name.as_ref().map(|n| n.span).unwrap_or_default();
             self.push(
@@ -178,7 +198,7 @@ impl Ctx<'_> {
                     .at(span)
                     .help("declare at least a fixed segment and one moving segment with a joint"),
             );
-            return;
+            return false;
         }
         if !f
             .segments
@@ -190,7 +210,7 @@ impl Ctx<'_> {
                     .at(f.segments[0].name.span)
                     .help("declare the ground, e.g. `segment ground fixed`"),
             );
-            return;
+            return false;
         }
         let mut child_of: HashMap<&str, usize> = HashMap::new();
         for (ji, j) in f.joints.iter().enumerate() {
@@ -258,13 +278,13 @@ impl Ctx<'_> {
                 );
             }
         }
-        // A joint without a coordinate was reported with the names.
-        if self.has_errors() || f.joints.iter().any(|j| j.coordinate.is_none()) {
-            return;
-        }
+        true
+    }
+
+    /// States (coordinates, then velocities) and their names' bindings.
+    fn coordinate_states(&mut self) {
+        let f = self.file;
         let n = f.joints.len();
-        self.mech.dof = n;
-        // States: coordinates, then velocities.
         for (ji, j) in f.joints.iter().enumerate() {
             let c = j
                 .coordinate
@@ -338,9 +358,11 @@ impl Ctx<'_> {
             self.bindings
                 .insert(format!("{}_dot", c.name.name), Binding::Dynamic(qd, vd));
         }
-        self.forces = vec![self.dag.constant(0.0); n];
-        // Frames, outward from the fixed segments.
-        for s in &f.segments {
+    }
+
+    /// The fixed segments' frames, where the tree starts.
+    fn fixed_frames(&mut self) {
+        for s in &self.file.segments {
             if let SegmentKind::Fixed { angle } = &s.kind {
                 let phi = match angle {
                     Some(a) => self
@@ -365,7 +387,13 @@ impl Ctx<'_> {
                 );
             }
         }
-        let mut geoms: Vec<Option<JointGeom>> = vec![None; n];
+    }
+
+    /// Each joint's frame, outward from the fixed segments; a joint never
+    /// reached hangs in a loop.
+    fn joint_frames(&mut self) {
+        let f = self.file;
+        let mut geoms: Vec<Option<JointGeom>> = vec![None; f.joints.len()];
         loop {
             let mut progress = false;
             for (ji, j) in f.joints.iter().enumerate() {
@@ -660,163 +688,205 @@ impl Ctx<'_> {
             let Some(frame) = self.mech.frames.get(&s.name.name).copied() else {
                 continue;
             };
-            let Some(mass_e) = &body.mass else {
-                self.push(
-                    Diagnostic::error(format!("segment `{}` has no mass", s.name.name))
-                        .at(s.name.span)
-                        .help("add `mass 1.2 kg`"),
-                );
-                continue;
-            };
-            let Some((m, mv)) = self.lower_value(mass_e, Dim::MASS, "a mass") else {
-                continue;
-            };
-            if !(mv > 0.0) {
-                self.push(
-                    Diagnostic::error(format!("the mass of `{}` must be positive, found {mv} kg", s.name.name))
-                        .at(mass_e.span)
-                        .help("a segment's own mass cannot be zero or negative; a hand-held weight is a `load`"),
-                );
-                continue;
-            }
-            let (cu, cv) = match &body.com {
-                Some(p) => self.point(p),
-                None => (self.dag.constant(0.0), self.dag.constant(0.0)),
-            };
-            let c2 = {
-                let a = self.dag.powi(cu, 2);
-                let b = self.dag.powi(cv, 2);
-                self.dag.add(a, b)
-            };
-            let m_c2 = self.dag.mul(m, c2);
-            let used: Vec<&Inertia> = body.inertia.iter().filter(|i| !i.check_only).collect();
-            if used.len() > 1 {
-                self.push(
-                    Diagnostic::error(format!(
-                        "segment `{}` declares its inertia twice",
-                        s.name.name
-                    ))
-                    .at(used[1].span)
-                    .help("keep one; write `check inertia ...` for a value to compare against"),
-                );
-                continue;
-            }
-            let rotates = self.rotates(frame.phi);
-            // Inertia about the centre of mass, and about the joint (frame origin).
-            let (i_com, i_joint, used_desc) = match used.first() {
-                Some(spec) => {
-                    let Some((ic, ij, desc)) = self.inertia_of(spec, m, m_c2, body) else {
-                        continue;
-                    };
-                    (ic, ij, desc)
-                }
-                None => {
-                    if rotates {
-                        self.push(
-                            Diagnostic::error(format!("segment `{}` has no inertia", s.name.name))
-                                .at(s.name.span)
-                                .help("add e.g. `inertia 0.03 kg m^2 about joint` or `inertia cylinder(radius = 35 mm, length = 340 mm) about joint`"),
-                        );
-                        continue;
-                    }
-                    let z = self.dag.constant(0.0);
-                    (z, m_c2, String::new())
-                }
-            };
-            let icv = self.eval_static(i_com);
-            let ijv = self.eval_static(i_joint);
-            if icv < -1e-12 * ijv.abs().max(1e-12) {
-                let span = used.first().map(|u| u.span).unwrap_or(s.name.span);
-                self.push(
-                    Diagnostic::error(format!(
-                        "the inertia of `{}` about its joint ({ijv:.4e} kg m^2) is less than m d^2 = {:.4e} kg m^2 of its centre of mass",
-                        s.name.name,
-                        self.eval_static(m_c2)
-                    ))
-                    .at(span)
-                    .help("no body has a negative inertia about its centre of mass: check the value, `about com`/`about joint`, or the com"),
-                );
-                continue;
-            }
-            for chk in body.inertia.iter().filter(|i| i.check_only) {
-                let Some((_, cj, _)) = self.inertia_of(chk, m, m_c2, body) else {
-                    continue;
-                };
-                let cspan = match &chk.spec {
-                    InertiaSpec::Value(e) => e.span,
-                    InertiaSpec::Shape { span, .. } => *span,
-                };
-                let cdesc = format!(
-                    "`{}`",
-                    self.src.text.get(cspan.start..cspan.end).unwrap_or("value")
-                );
-                let cjv = self.eval_static(cj);
-                let rel = (cjv - ijv).abs() / ijv.abs().max(cjv.abs()).max(1e-300);
-                if rel > 0.05 {
+            self.build_body(seg_index, s, body, frame);
+        }
+    }
+
+    /// One moving segment: its mass element, its loads and its drag.
+    fn build_body(&mut self, seg_index: usize, s: &Segment, body: &SegmentBody, frame: Frame) {
+        let Some(m) = self.segment_mass(s, body) else {
+            return;
+        };
+        let (cu, cv) = match &body.com {
+            Some(p) => self.point(p),
+            None => (self.dag.constant(0.0), self.dag.constant(0.0)),
+        };
+        let c2 = {
+            let a = self.dag.powi(cu, 2);
+            let b = self.dag.powi(cv, 2);
+            self.dag.add(a, b)
+        };
+        let m_c2 = self.dag.mul(m, c2);
+        let Some((i_com, ijv, used_desc)) = self.segment_inertia(s, body, frame, m, m_c2) else {
+            return;
+        };
+        self.check_inertias(s, body, m, m_c2, ijv, &used_desc);
+        let (x, y) = self.world(frame, cu, cv);
+        self.mech.masses.push(MassElement {
+            seg: seg_index,
+            mass: m,
+            x,
+            y,
+            phi: frame.phi,
+            inertia: i_com,
+            u: cu,
+            v: cv,
+        });
+        self.body_loads(seg_index, body, frame);
+        self.body_drag(body, frame);
+    }
+
+    /// A segment's own mass, which must be positive.
+    fn segment_mass(&mut self, s: &Segment, body: &SegmentBody) -> Option<NodeId> {
+        let Some(mass_e) = &body.mass else {
+            self.push(
+                Diagnostic::error(format!("segment `{}` has no mass", s.name.name))
+                    .at(s.name.span)
+                    .help("add `mass 1.2 kg`"),
+            );
+            return None;
+        };
+        let (m, mv) = self.lower_value(mass_e, Dim::MASS, "a mass")?;
+        if !(mv > 0.0) {
+            self.push(
+                Diagnostic::error(format!("the mass of `{}` must be positive, found {mv} kg", s.name.name))
+                    .at(mass_e.span)
+                    .help("a segment's own mass cannot be zero or negative; a hand-held weight is a `load`"),
+            );
+            return None;
+        }
+        Some(m)
+    }
+
+    /// Inertia about the centre of mass, its value about the joint (frame
+    /// origin), and how it was declared; errors for a missing, doubled or
+    /// impossible one.
+    fn segment_inertia(
+        &mut self,
+        s: &Segment,
+        body: &SegmentBody,
+        frame: Frame,
+        m: NodeId,
+        m_c2: NodeId,
+    ) -> Option<(NodeId, f64, String)> {
+        let used: Vec<&Inertia> = body.inertia.iter().filter(|i| !i.check_only).collect();
+        if used.len() > 1 {
+            self.push(
+                Diagnostic::error(format!(
+                    "segment `{}` declares its inertia twice",
+                    s.name.name
+                ))
+                .at(used[1].span)
+                .help("keep one; write `check inertia ...` for a value to compare against"),
+            );
+            return None;
+        }
+        let rotates = self.rotates(frame.phi);
+        let (i_com, i_joint, used_desc) = match used.first() {
+            Some(spec) => self.inertia_of(spec, m, m_c2, body)?,
+            None => {
+                if rotates {
                     self.push(
-                        Diagnostic::warning(format!(
-                            "redundant data disagree: the inertia of `{}` about its joint is {ijv:.4} kg m^2{used_desc}, but the checked {cdesc} is {cjv:.4} kg m^2 ({:.0} % apart)",
-                            s.name.name,
-                            100.0 * rel
-                        ))
-                        .at(chk.span)
-                        .label(format!("{cjv:.4} kg m^2"))
-                        .help("one of the two is wrong; the value used is the `inertia` line"),
+                        Diagnostic::error(format!("segment `{}` has no inertia", s.name.name))
+                            .at(s.name.span)
+                            .help("add e.g. `inertia 0.03 kg m^2 about joint` or `inertia cylinder(radius = 35 mm, length = 340 mm) about joint`"),
                     );
+                    return None;
                 }
+                let z = self.dag.constant(0.0);
+                (z, m_c2, String::new())
             }
-            let (x, y) = self.world(frame, cu, cv);
+        };
+        let icv = self.eval_static(i_com);
+        let ijv = self.eval_static(i_joint);
+        if icv < -1e-12 * ijv.abs().max(1e-12) {
+            let span = used.first().map(|u| u.span).unwrap_or(s.name.span);
+            self.push(
+                Diagnostic::error(format!(
+                    "the inertia of `{}` about its joint ({ijv:.4e} kg m^2) is less than m d^2 = {:.4e} kg m^2 of its centre of mass",
+                    s.name.name,
+                    self.eval_static(m_c2)
+                ))
+                .at(span)
+                .help("no body has a negative inertia about its centre of mass: check the value, `about com`/`about joint`, or the com"),
+            );
+            return None;
+        }
+        Some((i_com, ijv, used_desc))
+    }
+
+    /// `check inertia` lines: a warning when one is more than 5 % from the
+    /// inertia used (ijv about the joint).
+    fn check_inertias(
+        &mut self,
+        s: &Segment,
+        body: &SegmentBody,
+        m: NodeId,
+        m_c2: NodeId,
+        ijv: f64,
+        used_desc: &str,
+    ) {
+        for chk in body.inertia.iter().filter(|i| i.check_only) {
+            let Some((_, cj, _)) = self.inertia_of(chk, m, m_c2, body) else {
+                continue;
+            };
+            let cspan = match &chk.spec {
+                InertiaSpec::Value(e) => e.span,
+                InertiaSpec::Shape { span, .. } => *span,
+            };
+            let cdesc = format!(
+                "`{}`",
+                self.src.text.get(cspan.start..cspan.end).unwrap_or("value")
+            );
+            let cjv = self.eval_static(cj);
+            let rel = (cjv - ijv).abs() / ijv.abs().max(cjv.abs()).max(1e-300);
+            if rel > 0.05 {
+                self.push(
+                    Diagnostic::warning(format!(
+                        "redundant data disagree: the inertia of `{}` about its joint is {ijv:.4} kg m^2{used_desc}, but the checked {cdesc} is {cjv:.4} kg m^2 ({:.0} % apart)",
+                        s.name.name,
+                        100.0 * rel
+                    ))
+                    .at(chk.span)
+                    .label(format!("{cjv:.4} kg m^2"))
+                    .help("one of the two is wrong; the value used is the `inertia` line"),
+                );
+            }
+        }
+    }
+
+    /// Point masses a segment carries (`load`).
+    fn body_loads(&mut self, seg_index: usize, body: &SegmentBody, frame: Frame) {
+        for load in &body.loads {
+            let Some((lm, lmv)) = self.lower_value(&load.mass, Dim::MASS, "a load mass") else {
+                continue;
+            };
+            if lmv < 0.0 {
+                self.push(
+                    Diagnostic::error(format!("a load mass must not be negative, found {lmv} kg"))
+                        .at(load.mass.span),
+                );
+                continue;
+            }
+            let (lu, lv) = self.point(&load.at);
+            let (lx, ly) = self.world(frame, lu, lv);
+            let z = self.dag.constant(0.0);
             self.mech.masses.push(MassElement {
                 seg: seg_index,
-                mass: m,
-                x,
-                y,
+                mass: lm,
+                x: lx,
+                y: ly,
                 phi: frame.phi,
-                inertia: i_com,
-                u: cu,
-                v: cv,
+                inertia: z,
+                u: lu,
+                v: lv,
             });
-            for load in &body.loads {
-                let Some((lm, lmv)) = self.lower_value(&load.mass, Dim::MASS, "a load mass") else {
-                    continue;
-                };
-                if lmv < 0.0 {
-                    self.push(
-                        Diagnostic::error(format!(
-                            "a load mass must not be negative, found {lmv} kg"
-                        ))
-                        .at(load.mass.span),
-                    );
-                    continue;
-                }
-                let (lu, lv) = self.point(&load.at);
-                let (lx, ly) = self.world(frame, lu, lv);
-                let z = self.dag.constant(0.0);
-                self.mech.masses.push(MassElement {
-                    seg: seg_index,
-                    mass: lm,
-                    x: lx,
-                    y: ly,
-                    phi: frame.phi,
-                    inertia: z,
-                    u: lu,
-                    v: lv,
-                });
-            }
-            if let Some(d) = &body.drag
-                && let Some((c, cv)) = self.lower_value(
-                    d,
-                    Dim::INERTIA,
-                    "a quadratic drag coefficient (N m s^2/rad^2)",
-                )
-            {
-                if cv < 0.0 {
-                    self.push(
-                        Diagnostic::error("a drag coefficient must not be negative").at(d.span),
-                    );
-                } else {
-                    self.mech.drags.push((c, frame.phi));
-                }
+        }
+    }
+
+    /// Quadratic air or water drag on a segment's rotation.
+    fn body_drag(&mut self, body: &SegmentBody, frame: Frame) {
+        if let Some(d) = &body.drag
+            && let Some((c, cv)) = self.lower_value(
+                d,
+                Dim::INERTIA,
+                "a quadratic drag coefficient (N m s^2/rad^2)",
+            )
+        {
+            if cv < 0.0 {
+                self.push(Diagnostic::error("a drag coefficient must not be negative").at(d.span));
+            } else {
+                self.mech.drags.push((c, frame.phi));
             }
         }
     }
@@ -966,183 +1036,201 @@ impl Ctx<'_> {
             let Some(g) = self.mech.joints.get(ji).cloned() else {
                 continue;
             };
-            let hinge = j.kind == JointKind::Hinge;
-            let (pos_dim, tq_dim) = if hinge {
-                (Dim::ANGLE, Dim::TORQUE)
-            } else {
-                (Dim::LENGTH, Dim::FORCE)
-            };
-            let damp_dim = tq_dim.div(pos_dim.div(Dim::TIME));
-            let stiff_dim = tq_dim.div(pos_dim);
-            let name = &j.name.name;
-            let zero = self.dag.constant(0.0);
-            let mut damping_torque = zero;
-            if let Some(b) = &j.damping
-                && let Some((bn, bv)) = self.lower_value(b, damp_dim, "a joint damping")
-            {
-                if bv < 0.0 {
-                    self.push(
-                        Diagnostic::error(
-                            "a damping coefficient must not be negative (it would inject energy)",
-                        )
-                        .at(b.span),
-                    );
-                }
-                let t = self.dag.mul(bn, g.rel_rate);
-                damping_torque = self.dag.neg(t);
-                self.add_generalized(damping_torque, &g.jac);
-            }
-            let mut limit_torque = zero;
-            let mut seen_side = [false, false];
-            for lim in &j.limits {
-                let side = usize::from(lim.side == LimitSide::Below);
-                if seen_side[side] {
-                    self.push(
-                        Diagnostic::error("this side of the joint already has a limit")
-                            .at(lim.span),
-                    );
-                    continue;
-                }
-                seen_side[side] = true;
-                let Some((at, _)) = self.lower_value(&lim.at, pos_dim, "a limit position") else {
-                    continue;
-                };
-                let Some((k, kv)) =
-                    self.lower_value(&lim.stiffness, stiff_dim, "a limit stiffness")
-                else {
-                    continue;
-                };
-                if kv < 0.0 {
-                    self.push(
-                        Diagnostic::error("a limit stiffness must not be negative")
-                            .at(lim.stiffness.span),
-                    );
-                }
-                let (sign, label) = if lim.side == LimitSide::Above {
-                    (1.0, "above")
-                } else {
-                    (-1.0, "below")
-                };
-                let s = self.dag.constant(sign);
-                let d = self.dag.sub(g.rel, at);
-                let depth = self.dag.mul(s, d);
-                let inside = self.add_switch(Switch {
-                    name: format!("{name}.limit_{label}"),
-                    zero_crossing: depth,
-                    guard: None,
-                    init_only: false,
-                    description: format!("inside the {label} limit of `{name}`"),
-                });
-                let kd = self.dag.mul(k, d);
-                let mut t = self.dag.neg(kd);
-                if let Some(bl) = &lim.damping
-                    && let Some((b, bv)) = self.lower_value(bl, damp_dim, "a limit damping")
-                {
-                    if bv < 0.0 {
-                        self.push(
-                            Diagnostic::error("a limit damping must not be negative").at(bl.span),
-                        );
-                    }
-                    let bt = self.dag.mul(b, g.rel_rate);
-                    let bt = self.dag.neg(bt);
-                    let bt = if lim.only_entering {
-                        let into = self.dag.mul(s, g.rel_rate);
-                        let entering = self.add_switch(Switch {
-                            name: format!("{name}.limit_{label}.entering"),
-                            zero_crossing: into,
-                            guard: Some((inside, true)),
-                            init_only: false,
-                            description: format!(
-                                "moving further into the {label} limit of `{name}`"
-                            ),
-                        });
-                        self.dag.select(entering, bt, zero)
-                    } else {
-                        bt
-                    };
-                    t = self.dag.add(t, bt);
-                }
-                let t = self.dag.select(inside, t, zero);
-                limit_torque = self.dag.add(limit_torque, t);
-                let e = self.spring_energy(k, d, Some(inside));
-                self.elastic.push(e);
-            }
-            if let [Some(a), Some(b)] = [
-                j.limits.iter().find(|l| l.side == LimitSide::Above),
-                j.limits.iter().find(|l| l.side == LimitSide::Below),
-            ] {
-                let av = self.lower_value(&a.at, pos_dim, "a limit").map(|x| x.1);
-                let bv = self.lower_value(&b.at, pos_dim, "a limit").map(|x| x.1);
-                if let (Some(av), Some(bv)) = (av, bv)
-                    && av <= bv
-                {
-                    self.push(
-                        Diagnostic::error(
-                            "the `above` limit must be greater than the `below` limit",
-                        )
-                        .at(a.at.span.join(b.at.span)),
-                    );
-                }
-            }
+            let dims = JointDims::of(j);
+            let damping_torque = self.joint_damping(j, &g, &dims);
+            let limit_torque = self.joint_limits(j, &g, &dims);
+            self.check_limit_order(j, dims.pos);
             self.add_generalized(limit_torque, &g.jac);
-            if let Some(fr) = &j.friction
-                && let Some((mu, muv)) = self.lower_value(fr, tq_dim, "a dry-friction torque")
-            {
-                if muv < 0.0 {
-                    self.push(
-                        Diagnostic::error("a friction torque must not be negative").at(fr.span),
-                    );
-                }
-                self.frictions.push(Friction {
-                    joint: name.clone(),
-                    velocity: g.rel_rate,
-                    jacobian: g.jac.clone(),
-                    torque: mu,
-                });
-            }
-            let what = if hinge { "angle" } else { "position" };
+            self.joint_friction(j, &g, &dims);
+            let name = &j.name.name;
+            let what = if dims.hinge { "angle" } else { "position" };
             self.quantity(
                 &format!("{name}.{what}"),
-                pos_dim,
+                dims.pos,
                 g.rel,
                 &format!("relative {what} of joint {name}"),
             );
             self.quantity(
                 &format!("{name}.damping_torque"),
-                tq_dim,
+                dims.tq,
                 damping_torque,
                 "joint damping torque",
             );
             self.quantity(
                 &format!("{name}.limit_torque"),
-                tq_dim,
+                dims.tq,
                 limit_torque,
                 "soft-limit torque",
             );
-            // The declared range (geometry is checked over it).
-            let range = match &j.range {
-                Some((lo, hi, sp)) => {
-                    let lo = self.lower_value(lo, pos_dim, "a range bound").map(|x| x.1);
-                    let hi = self.lower_value(hi, pos_dim, "a range bound").map(|x| x.1);
-                    match (lo, hi) {
-                        (Some(lo), Some(hi)) if lo < hi => (lo, hi),
-                        (Some(_), Some(_)) => {
-                            self.push(
-                                Diagnostic::error(
-                                    "a range must go from the smaller to the larger value",
-                                )
-                                .at(*sp),
-                            );
-                            (0.0, 1.0)
-                        }
-                        _ => (0.0, 1.0),
-                    }
-                }
-                None if hinge => (-std::f64::consts::PI, std::f64::consts::PI),
-                None => (-1.0, 1.0),
-            };
+            let range = self.joint_range(j, &dims);
             self.ranges.push(range);
             self.declared_ranges.push(j.range.as_ref().map(|_| range));
+        }
+    }
+
+    /// Viscous joint damping -b q_rel', applied to the coordinates.
+    fn joint_damping(&mut self, j: &Joint, g: &JointGeom, dims: &JointDims) -> NodeId {
+        let Some(b) = &j.damping else {
+            return self.dag.constant(0.0);
+        };
+        let Some((bn, bv)) = self.lower_value(b, dims.damp, "a joint damping") else {
+            return self.dag.constant(0.0);
+        };
+        if bv < 0.0 {
+            self.push(
+                Diagnostic::error(
+                    "a damping coefficient must not be negative (it would inject energy)",
+                )
+                .at(b.span),
+            );
+        }
+        let t = self.dag.mul(bn, g.rel_rate);
+        let damping_torque = self.dag.neg(t);
+        self.add_generalized(damping_torque, &g.jac);
+        damping_torque
+    }
+
+    /// The sum of a joint's soft-limit torques (one limit per side).
+    fn joint_limits(&mut self, j: &Joint, g: &JointGeom, dims: &JointDims) -> NodeId {
+        let mut limit_torque = self.dag.constant(0.0);
+        let mut seen_side = [false, false];
+        for lim in &j.limits {
+            let side = usize::from(lim.side == LimitSide::Below);
+            if seen_side[side] {
+                self.push(
+                    Diagnostic::error("this side of the joint already has a limit").at(lim.span),
+                );
+                continue;
+            }
+            seen_side[side] = true;
+            if let Some((t, (k, d, inside))) = self.soft_limit(&j.name.name, lim, g, dims) {
+                limit_torque = self.dag.add(limit_torque, t);
+                let e = self.spring_energy(k, d, Some(inside));
+                self.elastic.push(e);
+            }
+        }
+        limit_torque
+    }
+
+    /// A soft limit: a spring (and damper, optionally only while entering)
+    /// acting while the joint is past the limit, a switch marking that;
+    /// its torque, and its spring (stiffness, stretch, switch) for the energy.
+    fn soft_limit(
+        &mut self,
+        name: &str,
+        lim: &Limit,
+        g: &JointGeom,
+        dims: &JointDims,
+    ) -> Option<(NodeId, (NodeId, NodeId, usize))> {
+        let (at, _) = self.lower_value(&lim.at, dims.pos, "a limit position")?;
+        let (k, kv) = self.lower_value(&lim.stiffness, dims.stiff, "a limit stiffness")?;
+        if kv < 0.0 {
+            self.push(
+                Diagnostic::error("a limit stiffness must not be negative").at(lim.stiffness.span),
+            );
+        }
+        let (sign, label) = if lim.side == LimitSide::Above {
+            (1.0, "above")
+        } else {
+            (-1.0, "below")
+        };
+        let zero = self.dag.constant(0.0);
+        let s = self.dag.constant(sign);
+        let d = self.dag.sub(g.rel, at);
+        let depth = self.dag.mul(s, d);
+        let inside = self.add_switch(Switch {
+            name: format!("{name}.limit_{label}"),
+            zero_crossing: depth,
+            guard: None,
+            init_only: false,
+            description: format!("inside the {label} limit of `{name}`"),
+        });
+        let kd = self.dag.mul(k, d);
+        let mut t = self.dag.neg(kd);
+        if let Some(bl) = &lim.damping
+            && let Some((b, bv)) = self.lower_value(bl, dims.damp, "a limit damping")
+        {
+            if bv < 0.0 {
+                self.push(Diagnostic::error("a limit damping must not be negative").at(bl.span));
+            }
+            let bt = self.dag.mul(b, g.rel_rate);
+            let bt = self.dag.neg(bt);
+            let bt = if lim.only_entering {
+                let into = self.dag.mul(s, g.rel_rate);
+                let entering = self.add_switch(Switch {
+                    name: format!("{name}.limit_{label}.entering"),
+                    zero_crossing: into,
+                    guard: Some((inside, true)),
+                    init_only: false,
+                    description: format!("moving further into the {label} limit of `{name}`"),
+                });
+                self.dag.select(entering, bt, zero)
+            } else {
+                bt
+            };
+            t = self.dag.add(t, bt);
+        }
+        let t = self.dag.select(inside, t, zero);
+        Some((t, (k, d, inside)))
+    }
+
+    fn check_limit_order(&mut self, j: &Joint, pos_dim: Dim) {
+        if let [Some(a), Some(b)] = [
+            j.limits.iter().find(|l| l.side == LimitSide::Above),
+            j.limits.iter().find(|l| l.side == LimitSide::Below),
+        ] {
+            let av = self.lower_value(&a.at, pos_dim, "a limit").map(|x| x.1);
+            let bv = self.lower_value(&b.at, pos_dim, "a limit").map(|x| x.1);
+            if let (Some(av), Some(bv)) = (av, bv)
+                && av <= bv
+            {
+                self.push(
+                    Diagnostic::error("the `above` limit must be greater than the `below` limit")
+                        .at(a.at.span.join(b.at.span)),
+                );
+            }
+        }
+    }
+
+    /// Dry (Coulomb) friction: recorded for the simulator's stick-slip modes.
+    fn joint_friction(&mut self, j: &Joint, g: &JointGeom, dims: &JointDims) {
+        if let Some(fr) = &j.friction
+            && let Some((mu, muv)) = self.lower_value(fr, dims.tq, "a dry-friction torque")
+        {
+            if muv < 0.0 {
+                self.push(Diagnostic::error("a friction torque must not be negative").at(fr.span));
+            }
+            self.frictions.push(Friction {
+                joint: j.name.name.clone(),
+                velocity: g.rel_rate,
+                jacobian: g.jac.clone(),
+                torque: mu,
+            });
+        }
+    }
+
+    /// The declared range (geometry is checked over it), or a default.
+    fn joint_range(&mut self, j: &Joint, dims: &JointDims) -> (f64, f64) {
+        match &j.range {
+            Some((lo, hi, sp)) => {
+                let lo = self.lower_value(lo, dims.pos, "a range bound").map(|x| x.1);
+                let hi = self.lower_value(hi, dims.pos, "a range bound").map(|x| x.1);
+                match (lo, hi) {
+                    (Some(lo), Some(hi)) if lo < hi => (lo, hi),
+                    (Some(_), Some(_)) => {
+                        self.push(
+                            Diagnostic::error(
+                                "a range must go from the smaller to the larger value",
+                            )
+                            .at(*sp),
+                        );
+                        (0.0, 1.0)
+                    }
+                    _ => (0.0, 1.0),
+                }
+            }
+            None if dims.hinge => (-std::f64::consts::PI, std::f64::consts::PI),
+            None => (-1.0, 1.0),
         }
     }
 
@@ -1468,5 +1556,33 @@ impl Ctx<'_> {
             terms.push(self.dag.mul(*x, *y));
         }
         self.dag.sum(terms)
+    }
+}
+
+/// The dimensions of a joint's position, torque (or force), damping and
+/// stiffness: a hinge's are angular, a slider's linear.
+struct JointDims {
+    hinge: bool,
+    pos: Dim,
+    tq: Dim,
+    damp: Dim,
+    stiff: Dim,
+}
+
+impl JointDims {
+    fn of(j: &Joint) -> JointDims {
+        let hinge = j.kind == JointKind::Hinge;
+        let (pos, tq) = if hinge {
+            (Dim::ANGLE, Dim::TORQUE)
+        } else {
+            (Dim::LENGTH, Dim::FORCE)
+        };
+        JointDims {
+            hinge,
+            pos,
+            tq,
+            damp: tq.div(pos.div(Dim::TIME)),
+            stiff: tq.div(pos),
+        }
     }
 }

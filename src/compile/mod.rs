@@ -14,6 +14,7 @@ pub mod contractile;
 pub mod lower;
 mod magnitude;
 mod mechanics;
+mod muscle_laws;
 mod muscles;
 pub mod names;
 mod params;

@@ -8,13 +8,13 @@
 
 use super::Ctx;
 use super::lower::{Binding, Scope};
+use super::muscle_laws::{Law, SPRING, Springs};
 use crate::diag::Diagnostic;
 use crate::ir::expr::{Node, NodeId};
-use crate::ir::{Input, InputKind, State, StateKind, Switch};
+use crate::ir::{Input, InputKind, State, StateKind};
 use crate::syntax::ast::*;
 use crate::units::{Dim, Unit};
 
-const SPRING: Dim = Dim::new(1, 0, -2, 0);
 const DAMPER: Dim = Dim::new(1, 0, -1, 0);
 
 impl Ctx<'_> {
@@ -56,336 +56,155 @@ impl Ctx<'_> {
             m.path_span.unwrap_or(m.name.span),
             "move the origin or insertion",
         );
-        let Some((k, _)) = self.param_or(&m.spring, SPRING, "a muscle spring", 0.0) else {
+        let Some(sp) = self.muscle_springs(m) else {
             return;
         };
-        let Some((b, bv)) = self.param_or(&m.damper, DAMPER, "a muscle damper", 0.0) else {
+        let Some(f_ce) = self.contractile_force(m) else {
             return;
         };
+        let ldot = self.rate(l);
+        if !self.contractile_supported(m, f_ce) {
+            return;
+        }
+        let law = match (&m.tendon, m.kind) {
+            (None | Some(Tendon::Rigid(_)), MuscleKind::ModifiedHill) => {
+                self.modified_hill_rigid(m, &sp, l, ldot, f_ce)
+            }
+            (Some(Tendon::Compliant { slack, stiffness }), MuscleKind::ModifiedHill) => {
+                self.modified_hill_compliant(m, &sp, l, f_ce, (slack, stiffness))
+            }
+            (tendon, MuscleKind::ClassicalHill) => self.classical_hill(m, &sp, l, f_ce, tendon),
+        };
+        let Some(law) = law else { return };
+        self.apply_muscle(m, l, lpos, law);
+    }
+
+    /// The parallel spring, damper and rest length every muscle law uses.
+    fn muscle_springs(&mut self, m: &Muscle) -> Option<Springs> {
+        let (k, _) = self.param_or(&m.spring, SPRING, "a muscle spring", 0.0)?;
+        let (b, bv) = self.param_or(&m.damper, DAMPER, "a muscle damper", 0.0)?;
         let Some(rest_e) = &m.rest else {
             self.push(
-                Diagnostic::error(format!("muscle `{name}` has no rest length"))
+                Diagnostic::error(format!("muscle `{}` has no rest length", m.name.name))
                     .at(m.name.span)
                     .help("add `rest 150 mm`: the bulk muscle length at which its parallel spring is slack"),
             );
-            return;
+            return None;
         };
-        let Some((x0, _)) = self.lower_value(rest_e, Dim::LENGTH, "a rest length") else {
-            return;
-        };
-        // Contractile element: an input (a force, or with `max` an
-        // activation), optionally through activation dynamics; scaled by
-        // its force-length and force-velocity curves below.
-        let zero = self.dag.constant(0.0);
+        let (x0, _) = self.lower_value(rest_e, Dim::LENGTH, "a rest length")?;
+        Some(Springs { k, b, bv, x0 })
+    }
+
+    /// The contractile element's force before its force-length and
+    /// force-velocity curves: an input (a force, or with `max` an
+    /// activation), optionally through activation dynamics, plus the tone.
+    fn contractile_force(&mut self, m: &Muscle) -> Option<NodeId> {
         let f_ce = match &m.contractile {
-            Some(c) => {
-                let idx = self.inputs.len();
-                let input_dim = if c.max.is_some() {
-                    Dim::NONE
-                } else {
-                    Dim::FORCE
-                };
-                self.inputs.push(Input {
-                    name: c.input.name.clone(),
-                    unit: Unit::si(input_dim),
-                    kind: InputKind::Contractile(name.clone()),
-                    signal: zero,
-                });
-                let u = self.dag.input(idx);
-                self.bindings
-                    .insert(c.input.name.clone(), Binding::Dynamic(u, input_dim));
-                let filtered = match &c.activation {
-                    Some(tau_e) => {
-                        let Some((tau, tv)) =
-                            self.lower_value(tau_e, Dim::TIME, "an activation time constant")
-                        else {
-                            return;
-                        };
-                        if !(tv > 0.0) {
-                            self.push(
-                                Diagnostic::error("an activation time constant must be positive")
-                                    .at(tau_e.span),
-                            );
-                            return;
-                        }
-                        let si = self.states.len();
-                        self.states.push(State {
-                            name: format!("{name}.activation"),
-                            unit: Unit::si(input_dim),
-                            kind: StateKind::Activation(name.clone()),
-                            start: u,
-                        });
-                        let a = self.dag.state(si);
-                        let d = self.dag.sub(u, a);
-                        let der = self.dag.div(d, tau);
-                        self.other_derivs.push(der);
-                        a
-                    }
-                    None => u,
-                };
-                match &c.max {
-                    Some(max_e) => {
-                        let Some((fmax, _)) =
-                            self.lower_value(max_e, Dim::FORCE, "a maximum contractile force")
-                        else {
-                            return;
-                        };
-                        let a = self.clamp_activation(&name, filtered);
-                        self.dag.mul(fmax, a)
-                    }
-                    None => filtered,
-                }
-            }
-            None => zero,
+            Some(c) => self.contractile_drive(&m.name.name, c)?,
+            None => self.dag.constant(0.0),
         };
-        // Resting tone: a constant contractile force.
-        let f_ce = match &m.tone {
+        match &m.tone {
             Some(te) => {
-                let Some((tone, _)) = self.lower_value(te, Dim::FORCE, "a muscle tone") else {
-                    return;
-                };
-                self.dag.add(f_ce, tone)
+                let (tone, _) = self.lower_value(te, Dim::FORCE, "a muscle tone")?;
+                Some(self.dag.add(f_ce, tone))
             }
-            None => f_ce,
-        };
-        let ldot = self.rate(l);
-        if let Some(c) = &m.contractile
-            && !matches!(
-                (&m.tendon, m.kind),
-                (None | Some(Tendon::Rigid(_)), MuscleKind::ModifiedHill)
-            )
-        {
-            self.ce_unsupported(m, c, c.span);
-            if self.has_errors() {
-                return;
-            }
-            // Only `max`: the force is known here.
-            if c.max.is_some() {
-                self.quantity(
-                    &format!("{name}.ce_force"),
-                    Dim::FORCE,
-                    f_ce,
-                    "contractile-element force",
-                );
-            }
+            None => Some(f_ce),
         }
-        let (force, x, xdot) = match (&m.tendon, m.kind) {
-            (None | Some(Tendon::Rigid(_)), MuscleKind::ModifiedHill) => {
-                let Some(lt) = self.tendon_length(m) else {
-                    return;
-                };
-                let x = self.dag.sub(l, lt);
-                let f_ce = match &m.contractile {
-                    Some(c) => match self.ce_force(m, c, f_ce, x, ldot) {
-                        Some(f) => f,
-                        None => return,
-                    },
-                    None => f_ce,
-                };
-                let dx = self.dag.sub(x, x0);
-                let kx = self.dag.mul(k, dx);
-                let bx = self.dag.mul(b, ldot);
-                let s = self.dag.add(f_ce, kx);
-                let raw = self.dag.add(s, bx);
-                let sw = self.taut_switch(&name, raw);
-                let e = self.spring_energy(k, dx, Some(sw));
-                self.elastic.push(e);
-                (self.dag.select(sw, raw, zero), x, ldot)
-            }
-            (Some(Tendon::Compliant { slack, stiffness }), MuscleKind::ModifiedHill) => {
-                let Some((kt, ktv)) = self.lower_value(stiffness, SPRING, "a tendon stiffness")
-                else {
-                    return;
-                };
-                let Some((lts, _)) = self.lower_value(slack, Dim::LENGTH, "a tendon slack length")
-                else {
-                    return;
-                };
-                if !(ktv > 0.0) {
-                    self.push(
-                        Diagnostic::error("a compliant tendon needs a positive stiffness")
-                            .at(stiffness.span),
-                    );
-                    return;
-                }
-                if !(bv > 0.0) {
-                    self.push(
-                        Diagnostic::error(format!("muscle `{name}` has a compliant tendon but no damper"))
-                            .at(m.name.span)
-                            .help("the bulk length is then undetermined; add `damper ...` with a positive value"),
-                    );
-                    return;
-                }
-                // Start at equilibrium with a taut tendon: kt (l - x - lts) = F_ce + k (x - x0).
-                let lm = self.dag.sub(l, lts);
-                let ktl = self.dag.mul(kt, lm);
-                let kx0 = self.dag.mul(k, x0);
-                let num = self.dag.sub(ktl, f_ce);
-                let num = self.dag.add(num, kx0);
-                let den = self.dag.add(kt, k);
-                let x_taut = self.dag.div(num, den);
-                let si = self.states.len();
-                self.states.push(State {
-                    name: format!("{name}.muscle_length"),
-                    unit: Unit::si(Dim::LENGTH),
-                    kind: StateKind::MuscleLength(name.clone()),
-                    start: x_taut,
-                });
-                let x = self.dag.state(si);
-                let lt = self.dag.sub(l, x);
-                let stretch = self.dag.sub(lt, lts);
-                let sw = self.add_switch(Switch {
-                    name: format!("{name}.tendon_taut"),
-                    zero_crossing: stretch,
-                    guard: None,
-                    init_only: false,
-                    description: format!("the tendon of `{name}` is stretched"),
-                });
-                let ft = self.dag.mul(kt, stretch);
-                let ft = self.dag.select(sw, ft, zero);
-                let dx = self.dag.sub(x, x0);
-                let kx = self.dag.mul(k, dx);
-                let rest = self.dag.add(f_ce, kx);
-                let num = self.dag.sub(ft, rest);
-                let xdot = self.dag.div(num, b);
-                self.other_derivs.push(xdot);
-                let et = self.spring_energy(kt, stretch, Some(sw));
-                let em = self.spring_energy(k, dx, None);
-                self.elastic.extend([et, em]);
-                (ft, x, xdot)
-            }
-            (tendon, MuscleKind::ClassicalHill) => {
-                let Some((ks_e, ls0_e)) = &m.series else {
-                    self.push(
-                        Diagnostic::error(format!("classical Hill muscle `{name}` needs a series spring"))
-                            .at(m.name.span)
-                            .help("add `series 2000 N/m rest 20 mm` (stiffness and rest length of the series element)"),
-                    );
-                    return;
-                };
-                let Some((ks, ksv)) = self.lower_value(ks_e, SPRING, "a series stiffness") else {
-                    return;
-                };
-                let Some((ls0, _)) = self.lower_value(ls0_e, Dim::LENGTH, "a series rest length")
-                else {
-                    return;
-                };
-                if !(ksv > 0.0) || !(bv > 0.0) {
-                    self.push(
-                        Diagnostic::error(format!("classical Hill muscle `{name}` needs a positive series stiffness and damper"))
-                            .at(m.name.span),
-                    );
-                    return;
-                }
-                let si = self.states.len();
-                let xc = self.dag.state(si);
-                // Bulk muscle length: path minus a rigid tendon, or algebraic
-                // from the force balance with a compliant one.
-                let (x, x_start, force_out, tendon_sw) = match tendon {
-                    None | Some(Tendon::Rigid(_)) => {
-                        let Some(lt) = self.tendon_length(m) else {
-                            return;
-                        };
-                        let x = self.dag.sub(l, lt);
-                        (x, x, None, None)
-                    }
-                    Some(Tendon::Compliant { slack, stiffness }) => {
-                        let Some((kt, ktv)) =
-                            self.lower_value(stiffness, SPRING, "a tendon stiffness")
-                        else {
-                            return;
-                        };
-                        let Some((lts, _)) =
-                            self.lower_value(slack, Dim::LENGTH, "a tendon slack length")
-                        else {
-                            return;
-                        };
-                        if !(ktv > 0.0) {
-                            self.push(
-                                Diagnostic::error("a compliant tendon needs a positive stiffness")
-                                    .at(stiffness.span),
-                            );
-                            return;
-                        }
-                        let ksc = self.dag.add(xc, ls0);
-                        let ksc = self.dag.mul(ks, ksc);
-                        let kpx0 = self.dag.mul(k, x0);
-                        let base = self.dag.add(ksc, kpx0);
-                        let lm = self.dag.sub(l, lts);
-                        let ktl = self.dag.mul(kt, lm);
-                        let num_t = self.dag.add(ktl, base);
-                        let den_t = self.dag.add(kt, ks);
-                        let den_t = self.dag.add(den_t, k);
-                        let x_t = self.dag.div(num_t, den_t);
-                        let den_s = self.dag.add(ks, k);
-                        let x_s = self.dag.div(base, den_s);
-                        let stretch_t = self.dag.sub(lm, x_t);
-                        let sw = self.add_switch(Switch {
-                            name: format!("{name}.tendon_taut"),
-                            zero_crossing: stretch_t,
-                            guard: None,
-                            init_only: false,
-                            description: format!("the tendon of `{name}` is stretched"),
-                        });
-                        let x = self.dag.select(sw, x_t, x_s);
-                        let ft = self.dag.mul(kt, stretch_t);
-                        let ft = self.dag.select(sw, ft, zero);
-                        // Start: equilibrium with taut tendon, xc' = 0.
-                        let kpx = self.dag.mul(k, x0);
-                        let n1 = self.dag.sub(ktl, f_ce);
-                        let n1 = self.dag.add(n1, kpx);
-                        let d1 = self.dag.add(kt, k);
-                        let xs = self.dag.div(n1, d1);
-                        (x, xs, Some(ft), Some(sw))
-                    }
-                };
-                let fk = self.dag.div(f_ce, ks);
-                let xc0 = self.dag.sub(x_start, ls0);
-                let xc0 = self.dag.sub(xc0, fk);
-                self.states.push(State {
-                    name: format!("{name}.ce_length"),
-                    unit: Unit::si(Dim::LENGTH),
-                    kind: StateKind::MuscleLength(name.clone()),
-                    start: xc0,
-                });
-                let sl = self.dag.sub(x, xc);
-                let sl = self.dag.sub(sl, ls0);
-                let fs = self.dag.mul(ks, sl);
-                let d = self.dag.sub(fs, f_ce);
-                let xcdot = self.dag.div(d, b);
-                self.other_derivs.push(xcdot);
-                let dx = self.dag.sub(x, x0);
-                let fp = self.dag.mul(k, dx);
-                let total = self.dag.add(fs, fp);
-                let force = match (force_out, tendon_sw) {
-                    (Some(ft), Some(tsw)) => {
-                        let lm = self.dag.sub(l, x);
-                        let stretch = self.tendon_stretch(m, lm);
-                        if let (Some(stretch), Some(Tendon::Compliant { stiffness, .. })) =
-                            (stretch, &m.tendon)
-                            && let Some((kt, _)) =
-                                self.lower_value(stiffness, SPRING, "a tendon stiffness")
-                        {
-                            let e = self.spring_energy(kt, stretch, Some(tsw));
-                            self.elastic.push(e);
-                        }
-                        let es = self.spring_energy(ks, sl, None);
-                        let ep = self.spring_energy(k, dx, None);
-                        self.elastic.extend([es, ep]);
-                        ft
-                    }
-                    _ => {
-                        let sw = self.taut_switch(&name, total);
-                        let es = self.spring_energy(ks, sl, Some(sw));
-                        let ep = self.spring_energy(k, dx, Some(sw));
-                        self.elastic.extend([es, ep]);
-                        self.dag.select(sw, total, zero)
-                    }
-                };
-                let xdot = self.rate_all(x);
-                (force, x, xdot)
-            }
+    }
+
+    fn contractile_drive(&mut self, name: &str, c: &Contractile) -> Option<NodeId> {
+        let idx = self.inputs.len();
+        let input_dim = if c.max.is_some() {
+            Dim::NONE
+        } else {
+            Dim::FORCE
         };
+        let zero = self.dag.constant(0.0);
+        self.inputs.push(Input {
+            name: c.input.name.clone(),
+            unit: Unit::si(input_dim),
+            kind: InputKind::Contractile(name.to_string()),
+            signal: zero,
+        });
+        let u = self.dag.input(idx);
+        self.bindings
+            .insert(c.input.name.clone(), Binding::Dynamic(u, input_dim));
+        let filtered = match &c.activation {
+            Some(tau_e) => self.activation_state(name, u, input_dim, tau_e)?,
+            None => u,
+        };
+        match &c.max {
+            Some(max_e) => {
+                let (fmax, _) =
+                    self.lower_value(max_e, Dim::FORCE, "a maximum contractile force")?;
+                let a = self.clamp_activation(name, filtered);
+                Some(self.dag.mul(fmax, a))
+            }
+            None => Some(filtered),
+        }
+    }
+
+    /// First-order activation dynamics: a' = (u - a) / tau, starting at u.
+    fn activation_state(
+        &mut self,
+        name: &str,
+        u: NodeId,
+        input_dim: Dim,
+        tau_e: &Expr,
+    ) -> Option<NodeId> {
+        let (tau, tv) = self.lower_value(tau_e, Dim::TIME, "an activation time constant")?;
+        if !(tv > 0.0) {
+            self.push(
+                Diagnostic::error("an activation time constant must be positive").at(tau_e.span),
+            );
+            return None;
+        }
+        let si = self.states.len();
+        self.states.push(State {
+            name: format!("{name}.activation"),
+            unit: Unit::si(input_dim),
+            kind: StateKind::Activation(name.to_string()),
+            start: u,
+        });
+        let a = self.dag.state(si);
+        let d = self.dag.sub(u, a);
+        let der = self.dag.div(d, tau);
+        self.other_derivs.push(der);
+        Some(a)
+    }
+
+    /// Laws other than the modified Hill muscle with a rigid tendon take
+    /// only some contractile inputs; false when this one was refused.
+    fn contractile_supported(&mut self, m: &Muscle, f_ce: NodeId) -> bool {
+        let Some(c) = &m.contractile else {
+            return true;
+        };
+        if matches!(
+            (&m.tendon, m.kind),
+            (None | Some(Tendon::Rigid(_)), MuscleKind::ModifiedHill)
+        ) {
+            return true;
+        }
+        self.ce_unsupported(m, c, c.span);
+        if self.has_errors() {
+            return false;
+        }
+        // Only `max`: the force is known here.
+        if c.max.is_some() {
+            self.quantity(
+                &format!("{}.ce_force", m.name.name),
+                Dim::FORCE,
+                f_ce,
+                "contractile-element force",
+            );
+        }
+        true
+    }
+
+    /// The muscle's generalized forces, moment arms and reported quantities.
+    fn apply_muscle(&mut self, m: &Muscle, l: NodeId, lpos: NodeId, law: Law) {
+        let name = &m.name.name;
+        let Law { force, x, xdot } = law;
         let xpos = self.dag.sub(x, lpos);
         if matches!(m.tendon, None | Some(Tendon::Rigid(_))) {
             self.check(
@@ -395,9 +214,7 @@ impl Ctx<'_> {
                 "the rigid tendon is longer than the path somewhere in the joint range",
             );
         }
-        // Generalized force and per-coordinate moment arms.
         let grad = self.gradient_q(l);
-        let n = self.mech.dof;
         if grad.iter().all(|g| self.dag.as_const(*g) == Some(0.0)) {
             self.push(
                 Diagnostic::warning(format!("muscle `{name}` spans no joint: its length never changes, so it exerts no torque"))
@@ -411,30 +228,31 @@ impl Ctx<'_> {
             let t = self.dag.mul(force, *gi);
             self.forces[i] = self.dag.sub(self.forces[i], t);
         }
-        self.quantity(
-            &format!("{name}.length"),
-            Dim::LENGTH,
-            l,
-            "path length, origin to insertion",
-        );
-        self.quantity(
-            &format!("{name}.muscle_length"),
-            Dim::LENGTH,
-            x,
-            "bulk muscle length (path minus tendon)",
-        );
-        self.quantity(
-            &format!("{name}.velocity"),
-            Dim::VELOCITY,
-            xdot,
-            "bulk muscle lengthening velocity",
-        );
-        self.quantity(
-            &format!("{name}.force"),
-            Dim::FORCE,
-            force,
-            "muscle tension (>= 0)",
-        );
+        let lengths = [
+            ("length", Dim::LENGTH, l, "path length, origin to insertion"),
+            (
+                "muscle_length",
+                Dim::LENGTH,
+                x,
+                "bulk muscle length (path minus tendon)",
+            ),
+            (
+                "velocity",
+                Dim::VELOCITY,
+                xdot,
+                "bulk muscle lengthening velocity",
+            ),
+            ("force", Dim::FORCE, force, "muscle tension (>= 0)"),
+        ];
+        for (what, dim, e, description) in lengths {
+            self.quantity(&format!("{name}.{what}"), dim, e, description);
+        }
+        self.muscle_torques(name, force, grad);
+    }
+
+    /// Moment arm (-dl/dq) and torque of a muscle about each coordinate.
+    fn muscle_torques(&mut self, name: &str, force: NodeId, grad: Vec<NodeId>) {
+        let n = self.mech.dof;
         for (i, gi) in grad.into_iter().enumerate() {
             let arm = self.dag.neg(gi);
             let torque = self.dag.mul(force, arm);
@@ -463,7 +281,7 @@ impl Ctx<'_> {
     }
 
     /// d/dt of an expression that may depend on internal states too.
-    fn rate_all(&mut self, e: NodeId) -> NodeId {
+    pub(super) fn rate_all(&mut self, e: NodeId) -> NodeId {
         let n = self.mech.dof;
         let mut terms = vec![self.rate(e)];
         for (k, der) in self.other_derivs.clone().into_iter().enumerate() {
@@ -471,41 +289,6 @@ impl Ctx<'_> {
             terms.push(self.dag.mul(d, der));
         }
         self.dag.sum(terms)
-    }
-
-    /// Stretch of a compliant tendon given its current length.
-    fn tendon_stretch(&mut self, m: &Muscle, lt: NodeId) -> Option<NodeId> {
-        match &m.tendon {
-            Some(Tendon::Compliant { slack, .. }) => {
-                let (lts, _) = self.lower_value(slack, Dim::LENGTH, "a tendon slack length")?;
-                Some(self.dag.sub(lt, lts))
-            }
-            _ => None,
-        }
-    }
-
-    fn taut_switch(&mut self, name: &str, raw: NodeId) -> usize {
-        self.add_switch(Switch {
-            name: format!("{name}.taut"),
-            zero_crossing: raw,
-            guard: None,
-            init_only: false,
-            description: format!("`{name}` is in tension (otherwise slack)"),
-        })
-    }
-
-    fn tendon_length(&mut self, m: &Muscle) -> Option<NodeId> {
-        match &m.tendon {
-            Some(Tendon::Rigid(e)) => {
-                let (n, v) = self.lower_value(e, Dim::LENGTH, "a tendon length")?;
-                if v < 0.0 {
-                    self.push(Diagnostic::error("a tendon length must not be negative").at(e.span));
-                    return None;
-                }
-                Some(n)
-            }
-            _ => Some(self.dag.constant(0.0)),
-        }
     }
 
     /// Sensors: a quantity, an offset, a delay.

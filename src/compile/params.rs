@@ -247,108 +247,21 @@ impl Ctx<'_> {
         let decl = self.param_decl[i].map(|d| &f.params[d]);
         let declared: Option<Unit> = decl.and_then(|d| d.unit.as_ref().map(|(u, _)| u.clone()));
         let name = self.params[i].name.clone();
-        let (value, dim, unit_from_value) = match self.value_source(i) {
-            Source::Set(v, u, text) => {
-                // The parameter's unit: declared, or that of its value in the file.
-                let expected = match &declared {
-                    Some(d) => Some(d.dim),
-                    None => match self.file_value(i) {
-                        Source::Expr(e, _) => self.lower(&e, Scope::Static).map(|(_, d)| d),
-                        _ => None,
-                    },
-                };
-                if let (Some(u), Some(d)) = (&u, expected)
-                    && !u.dim.compatible(d)
-                {
-                    self.push(Diagnostic::error(format!(
-                        "--set {text}: unit mismatch: `{name}` is in {}, the value is in {}",
-                        show_dim(d),
-                        show_dim(u.dim)
-                    )));
-                    return false;
-                }
-                // A bare number is taken in SI units.
-                let dim = expected.or(u.as_ref().map(|u| u.dim)).unwrap_or(Dim::NONE);
-                (v, dim, u)
-            }
-            Source::Expr(e, from) => {
-                let Some((n, dim)) = self.lower(&e, Scope::Static) else {
-                    return false;
-                };
-                if let Some(d) = &declared {
-                    if !dim.compatible(d.dim) {
-                        let what = match from {
-                            "subject" => format!(
-                                " in subject `{}`",
-                                self.subject
-                                    .map(|s| f.subjects[s].name.name.as_str())
-                                    .unwrap_or("")
-                            ),
-                            "experiment" => format!(
-                                " in experiment `{}`",
-                                self.experiment
-                                    .map(|s| f.experiments[s].name.name.as_str())
-                                    .unwrap_or("")
-                            ),
-                            _ => String::new(),
-                        };
-                        self.push(
-                            Diagnostic::error(format!(
-                                "unit mismatch: `{name}` is declared in {} but its value{what} is {}",
-                                show_dim(d.dim),
-                                show_dim(dim)
-                            ))
-                            .at(e.span)
-                            .label(format!("this is {}", show_dim(dim)))
-                            .help(format!("give the value in {} (e.g. `{} {}`)", si_name(d.dim), 1, d.text)),
-                        );
-                        return false;
-                    }
-                    if d.dim == Dim::ANGLE && is_bare_nonzero_number(&e) {
-                        self.push(
-                            Diagnostic::warning(format!(
-                                "`{name}` is an angle but its value has no unit; taken as radians"
-                            ))
-                            .at(e.span)
-                            .help("write `deg` or `rad` after the number"),
-                        );
-                    }
-                }
-                let unit = match &e.kind {
-                    ExprKind::Number { unit: Some(u), .. } => Some(u.clone()),
-                    _ => None,
-                };
-                (
-                    self.eval_static(n),
-                    declared.as_ref().map(|d| d.dim).unwrap_or(dim),
-                    unit,
-                )
-            }
-            Source::Guess => (
+        let resolved = match self.value_source(i) {
+            Source::Set(v, u, text) => self.set_value(i, (v, u, &text), declared.as_ref()),
+            Source::Expr(e, from) => self.expr_value(&name, &e, from, declared.as_ref()),
+            Source::Guess => Some((
                 f64::NAN,
                 declared.as_ref().map(|d| d.dim).unwrap_or(Dim::NONE),
                 None,
-            ),
+            )),
             Source::Missing => {
-                let span = self.param_span(i);
-                let msg = match (self.subject, decl) {
-                    (Some(s), None) => format!(
-                        "subject `{}` does not set `{name}`, which other subjects set",
-                        f.subjects[s].name.name
-                    ),
-                    _ => format!("parameter `{name}` has no value"),
-                };
-                let at = match (self.subject, decl) {
-                    (Some(s), None) => f.subjects[s].name.span,
-                    _ => span,
-                };
-                self.push(
-                    Diagnostic::error(msg)
-                        .at(at)
-                        .help("give it a value with `param NAME = VALUE`, in the subject, or a `guess` for an estimate"),
-                );
-                return false;
+                self.missing_value(i, decl.is_some());
+                None
             }
+        };
+        let Some((value, dim, unit_from_value)) = resolved else {
+            return false;
         };
         let unit = declared
             .clone()
@@ -361,61 +274,10 @@ impl Ctx<'_> {
             .subject
             .and_then(|s| f.subjects[s].estimates.iter().find(|e| e.name.name == name))
             .map(|e| &e.estimate);
-        if let Some(est) = subject_est.or(decl.and_then(|d| d.estimate.as_ref())) {
-            let du = self.params[i].unit.clone();
-            let bound = |cx: &mut Ctx, e: &Option<Expr>, what: &str| -> Option<f64> {
-                let e = e.as_ref()?;
-                if let ExprKind::Number { value, unit: None } = &e.kind {
-                    return Some(value * du.scale);
-                }
-                if let ExprKind::Neg(inner) = &e.kind
-                    && let ExprKind::Number { value, unit: None } = &inner.kind
-                {
-                    return Some(-value * du.scale);
-                }
-                cx.lower_value(e, du.dim, what).map(|(_, v)| v)
-            };
-            let lower = bound(self, &est.lower, "a lower bound").unwrap_or(f64::NEG_INFINITY);
-            let upper = bound(self, &est.upper, "an upper bound").unwrap_or(f64::INFINITY);
-            let guess = bound(self, &est.guess, "a guess");
-            let span = self.param_span(i);
-            if lower >= upper {
-                self.push(
-                    Diagnostic::error(format!("the bounds of `{name}` are empty: lower >= upper"))
-                        .at(span),
-                );
-                return false;
-            }
-            let guess = guess.unwrap_or(if value.is_finite() {
-                value
-            } else {
-                0.5 * (lower + upper)
-            });
-            if !(lower..=upper).contains(&guess) {
-                self.push(
-                    Diagnostic::error(format!("the guess for `{name}` lies outside its bounds"))
-                        .at(span),
-                );
-                return false;
-            }
-            if self.params[i].value.is_nan() {
-                self.params[i].value = guess;
-            }
-            let v = self.params[i].value;
-            if !(lower..=upper).contains(&v) {
-                self.push(
-                    Diagnostic::warning(format!(
-                        "the value of `{name}` ({}) lies outside its declared bounds",
-                        crate::ir::print::fmt_num(crate::units::from_si(v, &du))
-                    ))
-                    .at(span),
-                );
-            }
-            self.params[i].role = Role::Estimated {
-                lower,
-                upper,
-                guess,
-            };
+        if let Some(est) = subject_est.or(decl.and_then(|d| d.estimate.as_ref()))
+            && !self.estimate_role(i, est)
+        {
+            return false;
         }
         if !self.params[i].value.is_finite() {
             let span = self.param_span(i);
@@ -424,6 +286,191 @@ impl Ctx<'_> {
             );
             return false;
         }
+        true
+    }
+
+    /// A value from `--set`: its unit must match the parameter's (declared,
+    /// or that of its value in the file); a bare number is taken in SI.
+    fn set_value(
+        &mut self,
+        i: usize,
+        (v, u, text): (f64, Option<Unit>, &str),
+        declared: Option<&Unit>,
+    ) -> Option<(f64, Dim, Option<Unit>)> {
+        let name = self.params[i].name.clone();
+        let expected = match declared {
+            Some(d) => Some(d.dim),
+            None => match self.file_value(i) {
+                Source::Expr(e, _) => self.lower(&e, Scope::Static).map(|(_, d)| d),
+                _ => None,
+            },
+        };
+        if let (Some(u), Some(d)) = (&u, expected)
+            && !u.dim.compatible(d)
+        {
+            self.push(Diagnostic::error(format!(
+                "--set {text}: unit mismatch: `{name}` is in {}, the value is in {}",
+                show_dim(d),
+                show_dim(u.dim)
+            )));
+            return None;
+        }
+        let dim = expected.or(u.as_ref().map(|u| u.dim)).unwrap_or(Dim::NONE);
+        Some((v, dim, u))
+    }
+
+    /// A value written in the file (`from` says where: the parameter's
+    /// line, a subject or an experiment), checked against the declared unit.
+    fn expr_value(
+        &mut self,
+        name: &str,
+        e: &Expr,
+        from: &str,
+        declared: Option<&Unit>,
+    ) -> Option<(f64, Dim, Option<Unit>)> {
+        let (n, dim) = self.lower(e, Scope::Static)?;
+        if let Some(d) = declared {
+            if !dim.compatible(d.dim) {
+                self.value_unit_mismatch(name, e, from, d, dim);
+                return None;
+            }
+            if d.dim == Dim::ANGLE && is_bare_nonzero_number(e) {
+                self.push(
+                    Diagnostic::warning(format!(
+                        "`{name}` is an angle but its value has no unit; taken as radians"
+                    ))
+                    .at(e.span)
+                    .help("write `deg` or `rad` after the number"),
+                );
+            }
+        }
+        let unit = match &e.kind {
+            ExprKind::Number { unit: Some(u), .. } => Some(u.clone()),
+            _ => None,
+        };
+        Some((
+            self.eval_static(n),
+            declared.map(|d| d.dim).unwrap_or(dim),
+            unit,
+        ))
+    }
+
+    fn value_unit_mismatch(&mut self, name: &str, e: &Expr, from: &str, d: &Unit, dim: Dim) {
+        let f = self.file;
+        let what = match from {
+            "subject" => format!(
+                " in subject `{}`",
+                self.subject
+                    .map(|s| f.subjects[s].name.name.as_str())
+                    .unwrap_or("")
+            ),
+            "experiment" => format!(
+                " in experiment `{}`",
+                self.experiment
+                    .map(|s| f.experiments[s].name.name.as_str())
+                    .unwrap_or("")
+            ),
+            _ => String::new(),
+        };
+        self.push(
+            Diagnostic::error(format!(
+                "unit mismatch: `{name}` is declared in {} but its value{what} is {}",
+                show_dim(d.dim),
+                show_dim(dim)
+            ))
+            .at(e.span)
+            .label(format!("this is {}", show_dim(dim)))
+            .help(format!(
+                "give the value in {} (e.g. `{} {}`)",
+                si_name(d.dim),
+                1,
+                d.text
+            )),
+        );
+    }
+
+    /// A parameter with no value: missing in the selected subject when
+    /// others set it (`declared` false), or nowhere.
+    fn missing_value(&mut self, i: usize, declared: bool) {
+        let f = self.file;
+        let name = &self.params[i].name;
+        let span = self.param_span(i);
+        let (msg, at) = match self.subject {
+            Some(s) if !declared => (
+                format!(
+                    "subject `{}` does not set `{name}`, which other subjects set",
+                    f.subjects[s].name.name
+                ),
+                f.subjects[s].name.span,
+            ),
+            _ => (format!("parameter `{name}` has no value"), span),
+        };
+        self.push(
+            Diagnostic::error(msg)
+                .at(at)
+                .help("give it a value with `param NAME = VALUE`, in the subject, or a `guess` for an estimate"),
+        );
+    }
+
+    /// An estimated parameter: its bounds and guess in SI (bare numbers in
+    /// the parameter's unit), checked, and its value the guess if it has none.
+    fn estimate_role(&mut self, i: usize, est: &crate::syntax::ast::Estimate) -> bool {
+        let name = self.params[i].name.clone();
+        let value = self.params[i].value;
+        let du = self.params[i].unit.clone();
+        let bound = |cx: &mut Ctx, e: &Option<Expr>, what: &str| -> Option<f64> {
+            let e = e.as_ref()?;
+            if let ExprKind::Number { value, unit: None } = &e.kind {
+                return Some(value * du.scale);
+            }
+            if let ExprKind::Neg(inner) = &e.kind
+                && let ExprKind::Number { value, unit: None } = &inner.kind
+            {
+                return Some(-value * du.scale);
+            }
+            cx.lower_value(e, du.dim, what).map(|(_, v)| v)
+        };
+        let lower = bound(self, &est.lower, "a lower bound").unwrap_or(f64::NEG_INFINITY);
+        let upper = bound(self, &est.upper, "an upper bound").unwrap_or(f64::INFINITY);
+        let guess = bound(self, &est.guess, "a guess");
+        let span = self.param_span(i);
+        if lower >= upper {
+            self.push(
+                Diagnostic::error(format!("the bounds of `{name}` are empty: lower >= upper"))
+                    .at(span),
+            );
+            return false;
+        }
+        let guess = guess.unwrap_or(if value.is_finite() {
+            value
+        } else {
+            0.5 * (lower + upper)
+        });
+        if !(lower..=upper).contains(&guess) {
+            self.push(
+                Diagnostic::error(format!("the guess for `{name}` lies outside its bounds"))
+                    .at(span),
+            );
+            return false;
+        }
+        if self.params[i].value.is_nan() {
+            self.params[i].value = guess;
+        }
+        let v = self.params[i].value;
+        if !(lower..=upper).contains(&v) {
+            self.push(
+                Diagnostic::warning(format!(
+                    "the value of `{name}` ({}) lies outside its declared bounds",
+                    crate::ir::print::fmt_num(crate::units::from_si(v, &du))
+                ))
+                .at(span),
+            );
+        }
+        self.params[i].role = Role::Estimated {
+            lower,
+            upper,
+            guess,
+        };
         true
     }
 

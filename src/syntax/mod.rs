@@ -266,79 +266,9 @@ impl Builder {
                     f.name = it.next().map(|i| self.ident(i));
                     f.title = it.next().map(|s| string_value(s));
                 }
-                Rule::gravity_decl => {
-                    let mut it = item.into_inner();
-                    let magnitude = self.expr(it.next().expect("grammar: gravity magnitude"));
-                    let direction = match it.next() {
-                        Some(dir) => {
-                            let mut d = dir.into_inner();
-                            match d.next().map(|k| k.as_rule()) {
-                                Some(Rule::kw_angle) => GravityDir::Angle(
-                                    self.expr(d.next().expect("grammar: gravity angle")),
-                                ),
-                                _ => GravityDir::Down,
-                            }
-                        }
-                        None => GravityDir::Down,
-                    };
-                    f.gravity.push(Gravity {
-                        magnitude,
-                        direction,
-                        span: sp,
-                    });
-                }
-                Rule::param_decl => {
-                    let mut name = None;
-                    let mut unit = None;
-                    let mut value = None;
-                    for c in item.into_inner() {
-                        match c.as_rule() {
-                            Rule::ident => name = Some(self.ident(c)),
-                            Rule::unit => {
-                                let s = span(&c);
-                                unit = Some((self.unit(c), s))
-                            }
-                            Rule::expr => value = Some(self.expr(c)),
-                            _ => {}
-                        }
-                    }
-                    f.params.push(ParamDecl {
-                        name: name.expect("grammar: param name"),
-                        unit,
-                        value,
-                        estimate: None,
-                        span: sp,
-                    });
-                }
-                Rule::estimate_decl => {
-                    let mut name = None;
-                    let mut unit = None;
-                    let mut value = None;
-                    let mut est = Estimate {
-                        lower: None,
-                        upper: None,
-                        guess: None,
-                    };
-                    for c in item.into_inner() {
-                        match c.as_rule() {
-                            Rule::ident => name = Some(self.ident(c)),
-                            Rule::unit => {
-                                let s = span(&c);
-                                unit = Some((self.unit(c), s))
-                            }
-                            Rule::expr => value = Some(self.expr(c)),
-                            Rule::bounds | Rule::guess => self.estimate_part(c, &mut est),
-                            _ => {}
-                        }
-                    }
-                    f.params.push(ParamDecl {
-                        name: name.expect("grammar: estimate name"),
-                        unit,
-                        value,
-                        estimate: Some(est),
-                        span: sp,
-                    });
-                }
+                Rule::gravity_decl => f.gravity.push(self.gravity(item, sp)),
+                Rule::param_decl => f.params.push(self.param(item, sp, false)),
+                Rule::estimate_decl => f.params.push(self.param(item, sp, true)),
                 Rule::let_decl => {
                     let mut it = item.into_inner();
                     let name = self.ident(it.next().expect("grammar: let name"));
@@ -349,111 +279,165 @@ impl Builder {
                         span: sp,
                     });
                 }
-                Rule::subject_block => {
-                    let mut name = None;
-                    let mut is_default = false;
-                    let mut values = Vec::new();
-                    let mut estimates = Vec::new();
-                    for c in item.into_inner() {
-                        match c.as_rule() {
-                            Rule::ident => name = Some(self.ident(c)),
-                            Rule::kw_default => is_default = true,
-                            Rule::assign => values.push(self.assign(c)),
-                            Rule::subject_estimate => estimates.push(self.subject_estimate(c)),
-                            _ => {}
-                        }
-                    }
-                    f.subjects.push(Subject {
-                        name: name.expect("grammar: subject name"),
-                        is_default,
-                        values,
-                        estimates,
-                        span: sp,
-                    });
-                }
+                Rule::subject_block => f.subjects.push(self.subject(item, sp)),
                 Rule::segment_decl => f.segments.push(self.segment(item)),
                 Rule::joint_decl => f.joints.push(self.joint(item)),
                 Rule::muscle_decl => f.muscles.push(self.muscle(item)),
-                Rule::input_decl => {
-                    let mut it = item.into_inner();
-                    let name = self.ident(it.next().expect("grammar: input name"));
-                    let u = it.next().expect("grammar: input unit");
-                    let us = span(&u);
-                    let unit = (self.unit(u), us);
-                    let joint = self.ident(it.next().expect("grammar: input joint"));
-                    f.torque_inputs.push(TorqueInput {
-                        name,
-                        unit,
-                        joint,
-                        span: sp,
-                    });
-                }
+                Rule::input_decl => f.torque_inputs.push(self.torque_input(item, sp)),
                 Rule::output_decl => {
                     for q in item.into_inner() {
                         let e = self.qname(q);
                         f.outputs.push(e);
                     }
                 }
-                Rule::sensor_decl => {
-                    let mut name = None;
-                    let mut value = None;
-                    let mut offset = None;
-                    let mut delay = None;
-                    for c in item.into_inner() {
-                        match c.as_rule() {
-                            Rule::ident => name = Some(self.ident(c)),
-                            Rule::expr => value = Some(self.expr(c)),
-                            Rule::sensor_offset => {
-                                offset = c.into_inner().next().map(|e| self.expr(e))
-                            }
-                            Rule::sensor_delay => {
-                                delay = c.into_inner().next().map(|e| self.expr(e))
-                            }
-                            _ => {}
-                        }
-                    }
-                    f.sensors.push(Sensor {
-                        name: name.expect("grammar: sensor name"),
-                        value: value.expect("grammar: sensor value"),
-                        offset,
-                        delay,
-                        span: sp,
-                    });
-                }
-                Rule::experiment_block => {
-                    let mut name = None;
-                    let mut settings = Vec::new();
-                    let mut data = None;
-                    let mut duration = None;
-                    for c in item.into_inner() {
-                        match c.as_rule() {
-                            Rule::ident => name = Some(self.ident(c)),
-                            Rule::assign => settings.push(self.assign(c)),
-                            Rule::data_item => {
-                                if let Some(s) = c.into_inner().next() {
-                                    let ss = span(&s);
-                                    data = Some((string_value(s), ss));
-                                }
-                            }
-                            Rule::duration_item => {
-                                duration = c.into_inner().next().map(|e| self.expr(e))
-                            }
-                            _ => {}
-                        }
-                    }
-                    f.experiments.push(Experiment {
-                        name: name.expect("grammar: experiment name"),
-                        settings,
-                        data,
-                        duration,
-                        span: sp,
-                    });
-                }
-                Rule::EOI => {}
+                Rule::sensor_decl => f.sensors.push(self.sensor(item, sp)),
+                Rule::experiment_block => f.experiments.push(self.experiment(item, sp)),
                 _ => {}
             }
         }
         f
+    }
+
+    fn gravity(&mut self, item: Pair<Rule>, sp: Span) -> Gravity {
+        let mut it = item.into_inner();
+        let magnitude = self.expr(it.next().expect("grammar: gravity magnitude"));
+        let direction = match it.next() {
+            Some(dir) => {
+                let mut d = dir.into_inner();
+                match d.next().map(|k| k.as_rule()) {
+                    Some(Rule::kw_angle) => {
+                        GravityDir::Angle(self.expr(d.next().expect("grammar: gravity angle")))
+                    }
+                    _ => GravityDir::Down,
+                }
+            }
+            None => GravityDir::Down,
+        };
+        Gravity {
+            magnitude,
+            direction,
+            span: sp,
+        }
+    }
+
+    /// `param NAME [UNIT] = VALUE`, or with `estimated` its bounds and guess.
+    fn param(&mut self, item: Pair<Rule>, sp: Span, estimated: bool) -> ParamDecl {
+        let mut name = None;
+        let mut unit = None;
+        let mut value = None;
+        let mut est = Estimate {
+            lower: None,
+            upper: None,
+            guess: None,
+        };
+        for c in item.into_inner() {
+            match c.as_rule() {
+                Rule::ident => name = Some(self.ident(c)),
+                Rule::unit => {
+                    let s = span(&c);
+                    unit = Some((self.unit(c), s))
+                }
+                Rule::expr => value = Some(self.expr(c)),
+                Rule::bounds | Rule::guess => self.estimate_part(c, &mut est),
+                _ => {}
+            }
+        }
+        ParamDecl {
+            name: name.expect("grammar: param name"),
+            unit,
+            value,
+            estimate: estimated.then_some(est),
+            span: sp,
+        }
+    }
+
+    fn subject(&mut self, item: Pair<Rule>, sp: Span) -> Subject {
+        let mut name = None;
+        let mut is_default = false;
+        let mut values = Vec::new();
+        let mut estimates = Vec::new();
+        for c in item.into_inner() {
+            match c.as_rule() {
+                Rule::ident => name = Some(self.ident(c)),
+                Rule::kw_default => is_default = true,
+                Rule::assign => values.push(self.assign(c)),
+                Rule::subject_estimate => estimates.push(self.subject_estimate(c)),
+                _ => {}
+            }
+        }
+        Subject {
+            name: name.expect("grammar: subject name"),
+            is_default,
+            values,
+            estimates,
+            span: sp,
+        }
+    }
+
+    fn torque_input(&mut self, item: Pair<Rule>, sp: Span) -> TorqueInput {
+        let mut it = item.into_inner();
+        let name = self.ident(it.next().expect("grammar: input name"));
+        let u = it.next().expect("grammar: input unit");
+        let us = span(&u);
+        let unit = (self.unit(u), us);
+        let joint = self.ident(it.next().expect("grammar: input joint"));
+        TorqueInput {
+            name,
+            unit,
+            joint,
+            span: sp,
+        }
+    }
+
+    fn sensor(&mut self, item: Pair<Rule>, sp: Span) -> Sensor {
+        let mut name = None;
+        let mut value = None;
+        let mut offset = None;
+        let mut delay = None;
+        for c in item.into_inner() {
+            match c.as_rule() {
+                Rule::ident => name = Some(self.ident(c)),
+                Rule::expr => value = Some(self.expr(c)),
+                Rule::sensor_offset => offset = c.into_inner().next().map(|e| self.expr(e)),
+                Rule::sensor_delay => delay = c.into_inner().next().map(|e| self.expr(e)),
+                _ => {}
+            }
+        }
+        Sensor {
+            name: name.expect("grammar: sensor name"),
+            value: value.expect("grammar: sensor value"),
+            offset,
+            delay,
+            span: sp,
+        }
+    }
+
+    fn experiment(&mut self, item: Pair<Rule>, sp: Span) -> Experiment {
+        let mut name = None;
+        let mut settings = Vec::new();
+        let mut data = None;
+        let mut duration = None;
+        for c in item.into_inner() {
+            match c.as_rule() {
+                Rule::ident => name = Some(self.ident(c)),
+                Rule::assign => settings.push(self.assign(c)),
+                Rule::data_item => {
+                    if let Some(s) = c.into_inner().next() {
+                        let ss = span(&s);
+                        data = Some((string_value(s), ss));
+                    }
+                }
+                Rule::duration_item => duration = c.into_inner().next().map(|e| self.expr(e)),
+                _ => {}
+            }
+        }
+        Experiment {
+            name: name.expect("grammar: experiment name"),
+            settings,
+            data,
+            duration,
+            span: sp,
+        }
     }
 
     fn assign(&mut self, p: Pair<Rule>) -> Assign {
