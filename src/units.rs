@@ -221,23 +221,31 @@ fn join(a: &str, sep: &str, b: &str) -> String {
     }
 }
 
-/// The SI name of a dimension, using N, N m, J where they read naturally.
+/// The dimensions with a derived SI name that reads better than base
+/// units: the one table msk names dimensions from (messages, `msk ode`,
+/// and with `.` for the spaces, the FMU's unit definitions).
+pub const NAMED_UNITS: &[(Dim, &str)] = &[
+    (Dim::FORCE, "N"),
+    (Dim::TORQUE, "N m"),
+    (Dim::new(1, 2, -2, -1), "N m/rad"),
+    (Dim::new(1, 2, -1, -1), "N m s/rad"),
+    (Dim::new(1, 2, -1, 0), "N m s"),
+    (Dim::new(1, 0, -2, 0), "N/m"),
+    (Dim::new(1, 0, -1, 0), "N s/m"),
+    (Dim::new(1, 2, -3, 0), "W"),
+    (Dim::new(1, 1, -1, 0), "N s"),
+];
+
+/// The derived SI name of a dimension, if it has one.
+pub fn named_unit(dim: Dim) -> Option<&'static str> {
+    NAMED_UNITS.iter().find(|(d, _)| *d == dim).map(|(_, n)| *n)
+}
+
+/// The SI name of a dimension, using N, N m, W where they read naturally.
 pub fn si_name(dim: Dim) -> String {
-    let named: &[(Dim, &str)] = &[
-        (Dim::FORCE, "N"),
-        (Dim::TORQUE, "N m"),
-        (Dim::new(1, 2, -2, -1), "N m/rad"),
-        (Dim::new(1, 2, -1, -1), "N m s/rad"),
-        (Dim::new(1, 0, -2, 0), "N/m"),
-        (Dim::new(1, 0, -1, 0), "N s/m"),
-        (Dim::new(1, 2, -3, 0), "W"),
-    ];
-    for (d, n) in named {
-        if *d == dim {
-            return n.to_string();
-        }
-    }
-    dim.to_string()
+    named_unit(dim)
+        .map(str::to_string)
+        .unwrap_or_else(|| dim.to_string())
 }
 
 /// One named unit atom: name, factor to SI, dimension.

@@ -432,3 +432,47 @@ fn closed_stdout_is_not_a_panic() {
         assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
     }
 }
+
+/// Every command that takes `NAME=VALUE` arguments parses them once, at the
+/// command line, and names the bad one; in a trials file, the trial too.
+#[test]
+fn name_value_arguments_are_parsed_once_and_named() {
+    let elbow = model("elbow.msk");
+    let elbow = elbow.to_str().unwrap();
+    let data = format!("{}@exp3", model("data/elbow_P2_exp3.csv").to_str().unwrap());
+    for (args, message) in [
+        (
+            vec!["fit", elbow, "--data", &data, "--set", "alpha=abc"],
+            "--set alpha=abc: `abc` is not a number",
+        ),
+        (
+            vec!["ident", elbow, "--set", "alpha"],
+            "--set alpha: expected NAME=VALUE",
+        ),
+        (
+            vec!["ident", elbow, "--rest", "theta"],
+            "ident: --rest theta: expected NAME=VALUE",
+        ),
+    ] {
+        let err = fails(&args);
+        assert!(
+            err.starts_with(&format!("error: {message}")),
+            "{args:?}:\n{err}"
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let trials = dir.path().join("t.toml");
+    std::fs::write(
+        &trials,
+        format!(
+            "[[trial]]\nlabel = \"one\"\ndata = \"{}\"\nexperiment = \"exp3\"\nset = [\"alpha=1kgg\"]\n",
+            model("data/elbow_P2_exp3.csv").display()
+        ),
+    )
+    .unwrap();
+    let err = fails(&["fit", elbow, "--trials", trials.to_str().unwrap()]);
+    assert!(
+        err.starts_with("error: trial one: set alpha=1kgg:"),
+        "{err}"
+    );
+}

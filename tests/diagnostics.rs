@@ -56,7 +56,10 @@ fn opts(subject: Option<&str>, experiment: Option<&str>, sets: &[&str]) -> Optio
     Options {
         subject: subject.map(String::from),
         experiment: experiment.map(String::from),
-        sets: sets.iter().map(|s| s.to_string()).collect(),
+        sets: sets
+            .iter()
+            .map(|s| msk::syntax::parse_assignment(s).expect("a NAME=VALUE test argument"))
+            .collect(),
     }
 }
 
@@ -340,16 +343,14 @@ fn unknown_experiment_names_the_argument() {
     assert_eq!(e.location(), None);
 }
 
+/// The command line parses `--set` once (tests/cli.rs checks that its
+/// error names the argument); the parse says what is wrong.
 #[test]
 fn set_value_that_is_not_a_number() {
-    let e = error_with(PENDULUM, &opts(None, None, &["theta=abc"]));
-    assert!(
-        e.message()
-            .starts_with("--set theta=abc: `abc` is not a number"),
-        "{}",
-        e.message()
-    );
-    assert_eq!(e.location(), None);
+    let e = msk::syntax::parse_assignment("theta=abc").unwrap_err();
+    assert!(e.starts_with("`abc` is not a number"), "{e}");
+    let e = msk::syntax::parse_assignment("theta").unwrap_err();
+    assert!(e.starts_with("expected NAME=VALUE"), "{e}");
 }
 
 #[test]
@@ -405,12 +406,6 @@ fn set_of_an_unknown_name() {
     let e = error_with(PENDULUM, &opts(None, None, &["thetta=1rad"]));
     assert!(
         e.message().contains("(did you mean `theta`?)"),
-        "{}",
-        e.message()
-    );
-    let e = error_with(PENDULUM, &opts(None, None, &["theta"]));
-    assert!(
-        e.message().starts_with("--set theta: expected NAME=VALUE"),
         "{}",
         e.message()
     );

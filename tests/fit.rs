@@ -44,7 +44,10 @@ pub fn simulate(
         &Options {
             subject: subject.map(String::from),
             experiment: experiment.map(String::from),
-            sets: sets.iter().map(|s| s.to_string()).collect(),
+            sets: sets
+                .iter()
+                .map(|s| msk::syntax::parse_assignment(s).expect("a NAME=VALUE test argument"))
+                .collect(),
         },
     )
     .unwrap_or_else(|e| panic!("{}", e.render()));
@@ -77,7 +80,10 @@ pub fn spec(label: &str, table: Table, experiment: Option<&str>, sets: &[&str]) 
         table,
         units: vec![],
         experiment: experiment.map(String::from),
-        sets: sets.iter().map(|s| s.to_string()).collect(),
+        sets: sets
+            .iter()
+            .map(|s| msk::syntax::parse_assignment(s).expect("a NAME=VALUE test argument"))
+            .collect(),
     }
 }
 
@@ -210,7 +216,10 @@ fn double_pendulum_dampings_recovered() {
     );
     let src = Session::from_text("models/double_pendulum.msk", text).unwrap();
     let opts = FitOptions {
-        sets: sets.iter().map(|s| s.to_string()).collect(),
+        sets: sets
+            .iter()
+            .map(|s| msk::syntax::parse_assignment(s).expect("a NAME=VALUE test argument"))
+            .collect(),
         ..FitOptions::default()
     };
     let pb = Problem::new(&src, &[spec("a", t, Some("thesis"), &[])], &opts).unwrap();

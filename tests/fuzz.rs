@@ -747,7 +747,12 @@ fn options() -> impl Strategy<Value = Options> {
         |(subject, experiment, sets)| Options {
             subject,
             experiment,
-            sets,
+            // The command line parses each once (a bad one is its error,
+            // not the compiler's); a panic in that parse fails the test too.
+            sets: sets
+                .iter()
+                .filter_map(|s| msk::syntax::parse_assignment(s).ok())
+                .collect(),
         },
     )
 }

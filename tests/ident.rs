@@ -427,7 +427,7 @@ fn a_switch_on_its_surface_takes_the_branch_the_experiment_enters() {
     // linearisation is the taut one (k_p and b global), and the report says
     // that the verdicts are one-sided.
     let opts = Options {
-        sets: vec!["g=0m/s^2".into()],
+        sets: vec![msk::syntax::parse_assignment("g=0m/s^2").unwrap()],
         ..Options::default()
     };
     let r = match analyse_path(&model("hill_modified.msk"), &opts) {
@@ -788,7 +788,7 @@ fn an_equilibrium_start_as_a_formula_or_a_number_gives_the_same_verdicts() {
     for exp in ["formula", "number"] {
         let opts = Options {
             experiments: vec![exp.into()],
-            rest: vec!["x=0.3981m".into()],
+            rest: vec![msk::syntax::parse_assignment("x=0.3981m").unwrap()],
             ..Options::default()
         };
         let r = analyse_case("rest_formula.msk", &opts);
@@ -818,7 +818,7 @@ experiment push { tau = 5 N m  duration 2 s }
 fn a_given_rest_that_is_no_equilibrium_is_refused() {
     // 5 N m exceeds m g l = 1.47 N m: no angle balances it, whatever I and c.
     let opts = Options {
-        rest: vec!["theta=1rad".into()],
+        rest: vec![msk::syntax::parse_assignment("theta=1rad").unwrap()],
         ..Options::default()
     };
     let session = Session::from_text("torqued.msk", TORQUED.to_string()).expect("parses");

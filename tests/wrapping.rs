@@ -206,23 +206,9 @@ fn try_compile(text: &str) -> Result<Evaluator, String> {
         .map_err(|e| e.render())
 }
 
-/// Deterministic pseudo-random numbers in [0, 1).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
-
 #[test]
 fn a_randomised_sweep_agrees_with_tangent_points_or_is_refused() {
-    let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+    let mut rng = common::Noise::from_state(0x2545_f491_4f6c_dd1d);
     let (mut accepted, mut refused, mut wrapped, mut long_arcs) = (0, 0, 0, 0);
     for case in 0..300 {
         let lo = rng.range(0.0, 2.6);
@@ -230,7 +216,7 @@ fn a_randomised_sweep_agrees_with_tangent_points_or_is_refused() {
             origin: (rng.range(0.05, 0.35), rng.range(-0.06, 0.06)),
             insertion: (rng.range(0.0, 0.12), rng.range(-0.06, 0.06)),
             r: rng.range(0.005, 0.05),
-            sigma: if rng.next() < 0.5 { 1.0 } else { -1.0 },
+            sigma: if rng.uniform() < 0.5 { 1.0 } else { -1.0 },
             range: (lo, lo + rng.range(0.2, 1.2)),
         };
         let samples: Vec<f64> = (0..=90)

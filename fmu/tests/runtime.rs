@@ -937,7 +937,7 @@ fn msk_run_drives_any_fmu() {
     let c = msk::compile::compile_path(
         &common::root().join("models/pendulum.msk"),
         &msk::compile::Options {
-            sets: vec!["theta=0.5rad".into()],
+            sets: vec![msk::syntax::parse_assignment("theta=0.5rad").unwrap()],
             ..Default::default()
         },
     )

@@ -190,16 +190,18 @@ pub fn trial_specs(a: &FitArgs, session: &Session) -> Result<Vec<TrialSpec>> {
             } else {
                 data::average(&tables)?
             };
+            let label = e
+                .label
+                .clone()
+                .or(e.experiment.clone())
+                .unwrap_or_else(|| format!("trial{}", i + 1));
+            let sets = super::parse_sets(&format!("trial {label}: set"), &e.set)?;
             specs.push(TrialSpec {
-                label: e
-                    .label
-                    .clone()
-                    .or(e.experiment.clone())
-                    .unwrap_or_else(|| format!("trial{}", i + 1)),
+                label,
                 table,
                 units,
                 experiment: e.experiment.clone().or(a.experiment.clone()),
-                sets: e.set.clone(),
+                sets,
             });
         }
     }
@@ -308,7 +310,7 @@ pub fn fit_options(a: &FitArgs) -> Result<FitOptions> {
     }
     Ok(FitOptions {
         subject: a.subject.clone(),
-        sets: a.sets.clone(),
+        sets: super::parse_sets("--set", &a.sets)?,
         estimate: if a.estimate.is_empty() {
             None
         } else {

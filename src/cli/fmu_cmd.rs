@@ -108,11 +108,9 @@ fn host_notes(model: &crate::ir::Model) -> Vec<String> {
 /// A `--set` value in SI: `NAME=VALUE[unit]`; a coordinate name means its
 /// start value (`theta=45deg` is `theta.start`).
 fn parse_set(md: &host::ModelDescription, s: &str) -> Result<(String, f64)> {
-    let (name, value) = crate::syntax::split_assignment(s)
-        .ok_or_else(|| Error::msg(format!("--set {s}: expected NAME=VALUE")))?;
-    // parse_quantity returns the value in SI.
-    let (si, unit) = crate::syntax::parse_quantity(value.trim())
-        .map_err(|e| Error::msg(format!("--set {s}: {e}")))?;
+    let a =
+        crate::syntax::parse_assignment(s).map_err(|e| Error::msg(format!("--set {s}: {e}")))?;
+    let (name, si, unit) = (a.name.as_str(), a.value, a.unit);
     let target = match md.variable(name) {
         Some(var) if var.causality == "parameter" || var.causality == "input" => name.to_string(),
         _ if md.variable(&format!("{name}.start")).is_some() => format!("{name}.start"),

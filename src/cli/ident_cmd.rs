@@ -90,8 +90,8 @@ pub fn run(a: &IdentArgs) -> Result<()> {
         experiments: a.experiments.clone(),
         outputs: a.outputs.clone(),
         estimate: a.estimate.clone(),
-        rest: a.rest.clone(),
-        sets: a.sets.clone(),
+        rest: super::parse_sets("ident: --rest", &a.rest)?,
+        sets: super::parse_sets("--set", &a.sets)?,
         seed: a.seed.unwrap_or(ident::DEFAULT_SEED),
     };
     let mut report = ident::analyse(

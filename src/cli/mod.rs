@@ -156,7 +156,7 @@ pub fn simulate_table(a: &SimulateArgs) -> Result<(Vec<String>, sim::GridRun)> {
     let opts = Options {
         subject: a.model.subject.clone(),
         experiment: a.experiment.clone(),
-        sets: a.sets.clone(),
+        sets: parse_sets("--set", &a.sets)?,
     };
     let c = compile_file(&a.model.file, &opts)?;
     let method = parse_method(&a.method, a.rtol, a.atol, &a.step)?;
@@ -219,6 +219,17 @@ pub fn compile_file(path: &Path, opts: &Options) -> Result<Compiled> {
         eprint!("{}", c.render_warnings());
     }
     Ok(c)
+}
+
+/// `NAME=VALUE` arguments parsed once, here, into typed values (the
+/// library takes only these); an error names the argument.
+pub fn parse_sets(flag: &str, texts: &[String]) -> Result<Vec<crate::syntax::Assignment>> {
+    texts
+        .iter()
+        .map(|t| {
+            crate::syntax::parse_assignment(t).map_err(|e| Error::msg(format!("{flag} {t}: {e}")))
+        })
+        .collect()
 }
 
 fn parse_time(flag: &str, text: &str) -> Result<f64> {

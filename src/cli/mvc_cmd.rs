@@ -188,7 +188,11 @@ pub fn mvc(a: &MvcArgs) -> Result<()> {
     // Only the geometry is used: the checker's warnings about dynamics
     // (inertia tables, start states) are not this command's business.
     let session = Session::from_path(&a.model)?;
-    let c = session.variant(a.subject.as_deref(), None, &a.sets)?;
+    let c = session.variant(
+        a.subject.as_deref(),
+        None,
+        &super::parse_sets("--set", &a.sets)?,
+    )?;
     let mut opts = mvc::Options::new(direction, rig);
     opts.muscle = a.muscle.clone();
     opts.coordinate = a.coordinate.clone();
@@ -269,7 +273,7 @@ pub fn fes(a: &FesArgs) -> Result<()> {
         &Options {
             subject: a.subject.clone(),
             experiment: Some(a.experiment.clone()),
-            sets: a.sets.clone(),
+            sets: super::parse_sets("--set", &a.sets)?,
         },
     )?;
     let mut opts = fes::Options::default();

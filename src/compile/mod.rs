@@ -38,12 +38,12 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// What to compile: which subject and experiment, and `--set` overrides
-/// (`NAME=VALUE` with a unit).
+/// (`NAME=VALUE` with a unit, parsed by the command line).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Hash)]
 pub struct Options {
     pub subject: Option<String>,
     pub experiment: Option<String>,
-    pub sets: Vec<String>,
+    pub sets: Vec<crate::syntax::Assignment>,
 }
 
 /// A compiled model with the warnings the checker found.

@@ -106,12 +106,11 @@ impl Ctx<'_> {
         self.name_kinds.get(name).map(|(k, _)| *k)
     }
 
-    /// Parses `--set NAME=VALUE` arguments into overrides.
+    /// `--set NAME=VALUE` arguments (parsed by the command line) as overrides.
     pub(super) fn apply_sets(&mut self, opts: &super::Options) -> Result<()> {
-        for s in &opts.sets {
-            let a = crate::syntax::parse_assignment(s)
-                .map_err(|e| Error::msg(format!("--set {s}: {e}")))?;
-            let (name, v, unit) = (a.name.as_str(), a.value, a.unit);
+        for a in &opts.sets {
+            let s = &a.text;
+            let (name, v, unit) = (a.name.as_str(), a.value, a.unit.clone());
             match self.kind_of(name) {
                 Some("parameter" | "coordinate" | "coordinate velocity" | "input") => {
                     self.overrides.insert(

@@ -94,7 +94,7 @@ impl Session {
         &self,
         subject: Option<&str>,
         experiment: Option<&str>,
-        sets: &[String],
+        sets: &[crate::syntax::Assignment],
     ) -> Result<Arc<Compiled>> {
         self.compile(&Options {
             subject: subject.map(str::to_string),
@@ -122,7 +122,13 @@ mod tests {
         let a = s.variant(None, None, &[]).unwrap();
         let b = s.variant(None, None, &[]).unwrap();
         assert!(Arc::ptr_eq(&a, &b));
-        let c = s.variant(None, None, &["l_com=0.1m".into()]).unwrap();
+        let c = s
+            .variant(
+                None,
+                None,
+                &[crate::syntax::parse_assignment("l_com=0.1m").unwrap()],
+            )
+            .unwrap();
         assert!(!Arc::ptr_eq(&a, &c));
         assert_eq!(
             c.model.params[c.model.param_index("l_com").unwrap()].value,

@@ -38,7 +38,7 @@ pub struct TrialSpec {
     pub table: Table,
     pub units: Vec<ColumnUnit>,
     pub experiment: Option<String>,
-    pub sets: Vec<String>,
+    pub sets: Vec<crate::syntax::Assignment>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -95,7 +95,7 @@ pub const GLOBAL_MAX_STARTS: usize = 24;
 #[derive(Clone, Debug)]
 pub struct FitOptions {
     pub subject: Option<String>,
-    pub sets: Vec<String>,
+    pub sets: Vec<crate::syntax::Assignment>,
     /// Parameters to estimate (default: the model's `estimate`s).
     pub estimate: Option<Vec<String>>,
     /// Parameters estimated separately for each trial (start states).
@@ -158,7 +158,7 @@ pub struct Trial {
     pub notes: Vec<String>,
     pub quantum: Option<f64>,
     /// The trial's own settings (NAME=VALUE).
-    pub sets: Vec<String>,
+    pub sets: Vec<crate::syntax::Assignment>,
     /// Doubts about the data (an angle column implausible in radians).
     pub warnings: Vec<String>,
 }
@@ -400,7 +400,7 @@ fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<
 
 /// A `--set` of an estimated parameter would be overwritten by the fit.
 fn refuse_set_estimate(name: &str, opts: &FitOptions, trials: &[Trial]) -> Result<()> {
-    let named = |s: &String| s.split_once('=').is_some_and(|(n, _)| n.trim() == name);
+    let named = |s: &&crate::syntax::Assignment| s.name == name;
     if let Some(s) = opts.sets.iter().find(|s| named(s)) {
         return Err(Error::msg(format!(
             "--set {s}: `{name}` is estimated, so the fit would replace this value: leave it out of the estimates (--estimate) to hold it, or drop the --set"

@@ -479,14 +479,7 @@ impl Builder<'_> {
 /// Roots of everything that runs while stepping: the dynamics, switches,
 /// quantities, input signals and friction.
 fn dynamic_roots(model: &Model) -> Vec<NodeId> {
-    let d = &model.dynamics;
-    let mut roots: Vec<NodeId> = d
-        .mass_matrix
-        .iter()
-        .chain(&d.forces)
-        .chain(&d.other)
-        .copied()
-        .collect();
+    let mut roots = model.dynamics.roots();
     roots.extend(model.switches.iter().map(|s| s.zero_crossing));
     roots.extend(model.quantities.iter().map(|q| q.expr));
     roots.extend(model.quantities.iter().filter_map(|q| q.delay));

@@ -16,19 +16,8 @@ pub fn unit_name(dim: Dim) -> Option<String> {
     if dim == Dim::NONE {
         return None;
     }
-    let named: &[(Dim, &str)] = &[
-        (Dim::FORCE, "N"),
-        (Dim::TORQUE, "N.m"),
-        (Dim::new(1, 2, -2, -1), "N.m/rad"),
-        (Dim::new(1, 2, -1, -1), "N.m.s/rad"),
-        (Dim::new(1, 2, -1, 0), "N.m.s"),
-        (Dim::new(1, 0, -2, 0), "N/m"),
-        (Dim::new(1, 0, -1, 0), "N.s/m"),
-        (Dim::new(1, 2, -3, 0), "W"),
-        (Dim::new(1, 1, -1, 0), "N.s"),
-    ];
-    if let Some((_, n)) = named.iter().find(|(d, _)| *d == dim) {
-        return Some(n.to_string());
+    if let Some(n) = crate::units::named_unit(dim) {
+        return Some(n.replace(' ', "."));
     }
     let mut num = Vec::new();
     let mut den = Vec::new();

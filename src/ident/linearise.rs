@@ -366,14 +366,7 @@ impl<'a> Ctx<'a> {
 
     /// Estimated parameters the dynamics involve with the given modes.
     fn params_reached(&self, modes: &[bool]) -> BTreeSet<usize> {
-        let d = &self.model.dynamics;
-        let mut todo: Vec<NodeId> = d
-            .mass_matrix
-            .iter()
-            .chain(&d.forces)
-            .chain(&d.other)
-            .copied()
-            .collect();
+        let mut todo = self.model.dynamics.roots();
         let mut seen = std::collections::HashSet::new();
         let mut out = BTreeSet::new();
         while let Some(id) = todo.pop() {

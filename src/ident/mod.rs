@@ -54,9 +54,9 @@ pub struct Options {
     /// Known parameters to treat as unknown as well.
     pub estimate: Vec<String>,
     /// Observed rest coordinates, `NAME=VALUE` with a unit.
-    pub rest: Vec<String>,
+    pub rest: Vec<crate::syntax::Assignment>,
     /// `--set` overrides, as for `msk simulate`.
-    pub sets: Vec<String>,
+    pub sets: Vec<crate::syntax::Assignment>,
     pub seed: u64,
 }
 
@@ -324,19 +324,15 @@ fn unknowns(m0: &crate::ir::Model, opts: &Options, source: &str) -> Result<Vec<P
 }
 
 /// The `--rest NAME=VALUE` states, in SI units, each checked.
-fn rest_values(m0: &crate::ir::Model, rest: &[String]) -> Result<Vec<(String, f64)>> {
+fn rest_values(
+    m0: &crate::ir::Model,
+    rest: &[crate::syntax::Assignment],
+) -> Result<Vec<(String, f64)>> {
     rest.iter()
         .map(|r| {
-            let (name, value) = crate::syntax::split_assignment(r).ok_or_else(|| {
-                Error::msg(format!(
-                    "ident: --rest {r}: expected NAME=VALUE with a unit (theta=126deg)"
-                ))
-            })?;
-            let (v, unit) = crate::syntax::parse_quantity(value)
+            rest_value_is_valid(m0, &r.name, r.value, r.unit.as_ref())
                 .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-            rest_value_is_valid(m0, name, v, unit.as_ref())
-                .map_err(|e| Error::msg(format!("ident: --rest {r}: {e}")))?;
-            Ok((name.to_string(), v))
+            Ok((r.name.clone(), r.value))
         })
         .collect()
 }

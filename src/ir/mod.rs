@@ -110,6 +110,19 @@ pub struct Dynamics {
     pub other: Vec<NodeId>,
 }
 
+impl Dynamics {
+    /// Every expression of the equations of motion: M(q), the forces and
+    /// the other states' derivatives.
+    pub fn roots(&self) -> Vec<NodeId> {
+        self.mass_matrix
+            .iter()
+            .chain(&self.forces)
+            .chain(&self.other)
+            .copied()
+            .collect()
+    }
+}
+
 /// A named quantity that can be output.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Quantity {

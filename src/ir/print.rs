@@ -211,14 +211,7 @@ pub fn fmt_sig(v: f64) -> String {
 
 /// The whole compiled model as readable text (`msk ode`).
 pub fn model_text(m: &Model) -> String {
-    let d = &m.dynamics;
-    let mut roots: Vec<NodeId> = d
-        .mass_matrix
-        .iter()
-        .chain(&d.forces)
-        .chain(&d.other)
-        .copied()
-        .collect();
+    let mut roots = m.dynamics.roots();
     roots.extend(m.switches.iter().map(|s| s.zero_crossing));
     roots.extend(m.frictions.iter().map(|f| f.torque));
     let namer = Namer::new(m, &roots);

@@ -66,12 +66,36 @@ pub fn parse_quantity(text: &str) -> std::result::Result<(f64, Option<Unit>), St
 }
 
 /// A `NAME=VALUE` argument (`--set theta=45deg`, `--rest theta=126deg`):
-/// the name, the value in SI and the unit if one was written.
-#[derive(Clone, Debug, PartialEq)]
+/// the name, the value in SI, the unit if one was written, and the text as
+/// given (messages quote it). The command line parses each once. Two are
+/// equal when their texts are (the rest follows from the text), so that
+/// compile options holding them can key a cache.
+#[derive(Clone, Debug)]
 pub struct Assignment {
     pub name: String,
     pub value: f64,
     pub unit: Option<Unit>,
+    pub text: String,
+}
+
+impl PartialEq for Assignment {
+    fn eq(&self, other: &Assignment) -> bool {
+        self.text == other.text
+    }
+}
+
+impl Eq for Assignment {}
+
+impl std::hash::Hash for Assignment {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.text.hash(h);
+    }
+}
+
+impl std::fmt::Display for Assignment {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.text)
+    }
 }
 
 /// Splits `NAME=VALUE` at its first `=` (both sides trimmed); the one
@@ -90,6 +114,7 @@ pub fn parse_assignment(text: &str) -> std::result::Result<Assignment, String> {
         name: name.to_string(),
         value,
         unit,
+        text: text.to_string(),
     })
 }
 

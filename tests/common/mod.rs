@@ -13,6 +13,13 @@ pub fn model(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
+/// `NAME=VALUE` test arguments, parsed as the command line parses them.
+pub fn parse_sets(sets: &[&str]) -> Vec<msk::syntax::Assignment> {
+    sets.iter()
+        .map(|s| msk::syntax::parse_assignment(s).expect("a NAME=VALUE test argument"))
+        .collect()
+}
+
 pub fn load(
     name: &str,
     subject: Option<&str>,
@@ -22,7 +29,7 @@ pub fn load(
     let opts = Options {
         subject: subject.map(String::from),
         experiment: experiment.map(String::from),
-        sets: sets.iter().map(|s| s.to_string()).collect(),
+        sets: parse_sets(sets),
     };
     match compile_path(&model(name), &opts) {
         Ok(c) => c,
@@ -32,7 +39,7 @@ pub fn load(
 
 pub fn from_text(text: &str, sets: &[&str]) -> Compiled {
     let opts = Options {
-        sets: sets.iter().map(|s| s.to_string()).collect(),
+        sets: parse_sets(sets),
         ..Options::default()
     };
     match compile(&Source::new("test.msk", text), &opts) {
