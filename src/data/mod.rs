@@ -324,6 +324,20 @@ pub fn read_csv(path: &Path) -> Result<(Table, Vec<ColumnUnit>)> {
     parse_csv(&path.display().to_string(), &text)
 }
 
+/// A reader of a small CSV table (cells trimmed, `#` lines comments) and
+/// its header row, for the MVC and FES tables.
+pub fn csv_with_header(text: &str) -> Result<(::csv::Reader<&[u8]>, ::csv::StringRecord)> {
+    let mut rd = ::csv::ReaderBuilder::new()
+        .trim(::csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    let headers = rd
+        .headers()
+        .map_err(|e| Error::msg(format!("CSV header: {e}")))?
+        .clone();
+    Ok((rd, headers))
+}
+
 /// Parses msk CSV text (see [`read_csv`]). Row numbers in messages are
 /// file lines (the header is row 1).
 pub fn parse_csv(source: &str, text: &str) -> Result<(Table, Vec<ColumnUnit>)> {

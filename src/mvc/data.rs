@@ -51,14 +51,7 @@ struct Col {
 
 /// [`read_csv`] on text.
 pub fn parse_csv(text: &str) -> Result<Vec<Measurement>> {
-    let mut rd = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
-    let headers = rd
-        .headers()
-        .map_err(|e| Error::msg(format!("CSV header: {e}")))?
-        .clone();
+    let (mut rd, headers) = crate::data::csv_with_header(text)?;
     let mut cols: [Option<Col>; 4] = Default::default();
     let mut note_col = None;
     for (i, h) in headers.iter().enumerate() {

@@ -710,14 +710,7 @@ impl FesReport {
 /// Reads a trajectory CSV: `time [s]` and a column named `coordinate`
 /// (units in brackets honoured, none is SI) -> (time s, angle rad).
 pub fn parse_trajectory(text: &str, coordinate: &str) -> Result<Vec<(f64, f64)>> {
-    let mut rd = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
-    let headers = rd
-        .headers()
-        .map_err(|e| Error::msg(format!("CSV header: {e}")))?
-        .clone();
+    let (mut rd, headers) = crate::data::csv_with_header(text)?;
     let mut cols: [Option<(usize, f64)>; 2] = [None, None];
     for (i, h) in headers.iter().enumerate() {
         let (name, unit) = crate::data::parse_header(h)
