@@ -111,12 +111,7 @@ pub fn minimize(
         let rv = DVector::from_column_slice(&r);
         let g = j.tr_mul(&rv);
         let a = j.tr_mul(&j);
-        // Held: at a bound with the descent direction pointing out.
-        let at_lo = |i: usize| x[i] <= lower[i] + 1e-12 * scale[i];
-        let at_hi = |i: usize| x[i] >= upper[i] - 1e-12 * scale[i];
-        let free: Vec<usize> = (0..p)
-            .filter(|&i| !((at_lo(i) && g[i] > 0.0) || (at_hi(i) && g[i] < 0.0)))
-            .collect();
+        let free = free_variables(&x, &g, (lower, upper), scale);
         let pg: f64 = free
             .iter()
             .map(|&i| (g[i] * scale[i]).abs())
@@ -130,29 +125,12 @@ pub fn minimize(
             // Dimensionless: the damping is lambda times the diagonal.
             lambda = 1e-3;
         }
-        let nf = free.len();
         let mut accepted = false;
         for _ in 0..30 {
-            let mut m = DMatrix::zeros(nf, nf);
-            let mut b = DVector::zeros(nf);
-            for (ai, &i) in free.iter().enumerate() {
-                for (bi, &k) in free.iter().enumerate() {
-                    m[(ai, bi)] = a[(i, k)];
-                }
-                let d = a[(i, i)].max(1e-12 / (scale[i] * scale[i]));
-                m[(ai, ai)] += lambda * d;
-                b[ai] = -g[i];
-            }
-            let step = match m.clone().cholesky() {
-                Some(ch) => ch.solve(&b),
-                None => match m.lu().solve(&b) {
-                    Some(s) => s,
-                    None => {
-                        lambda *= nu;
-                        nu *= 2.0;
-                        continue;
-                    }
-                },
+            let Some(step) = damped_step(&a, &g, &free, lambda, scale) else {
+                lambda *= nu;
+                nu *= 2.0;
+                continue;
             };
             let mut xn = x.clone();
             for (ai, &i) in free.iter().enumerate() {
@@ -208,6 +186,48 @@ pub fn minimize(
     res.x = x;
     res.cost = cost;
     Some(res)
+}
+
+/// The variables a step may move: all but those held at a bound with the
+/// descent direction (-g) pointing out of the box.
+fn free_variables(
+    x: &[f64],
+    g: &DVector<f64>,
+    (lower, upper): (&[f64], &[f64]),
+    scale: &[f64],
+) -> Vec<usize> {
+    let at_lo = |i: usize| x[i] <= lower[i] + 1e-12 * scale[i];
+    let at_hi = |i: usize| x[i] >= upper[i] - 1e-12 * scale[i];
+    (0..x.len())
+        .filter(|&i| !((at_lo(i) && g[i] > 0.0) || (at_hi(i) && g[i] < 0.0)))
+        .collect()
+}
+
+/// The Levenberg-Marquardt step of the free variables: (A + lambda D) s =
+/// -g, with D A's diagonal (floored by the variables' scale, so that it is
+/// dimensionless); None when the system is singular.
+fn damped_step(
+    a: &DMatrix<f64>,
+    g: &DVector<f64>,
+    free: &[usize],
+    lambda: f64,
+    scale: &[f64],
+) -> Option<DVector<f64>> {
+    let nf = free.len();
+    let mut m = DMatrix::zeros(nf, nf);
+    let mut b = DVector::zeros(nf);
+    for (ai, &i) in free.iter().enumerate() {
+        for (bi, &k) in free.iter().enumerate() {
+            m[(ai, bi)] = a[(i, k)];
+        }
+        let d = a[(i, i)].max(1e-12 / (scale[i] * scale[i]));
+        m[(ai, ai)] += lambda * d;
+        b[ai] = -g[i];
+    }
+    match m.clone().cholesky() {
+        Some(ch) => Some(ch.solve(&b)),
+        None => m.lu().solve(&b),
+    }
 }
 
 #[cfg(test)]
