@@ -303,6 +303,40 @@ fn unknown_subject_and_experiment_name_the_argument() {
     assert!(err.starts_with("error: --experiment exp9:"), "{err}");
 }
 
+/// `--method bdf` gives the same swing as `dopri5` (and as the default,
+/// `auto`, which is dopri5 on a model that is not stiff); an unknown method
+/// or integrator is refused by name.
+#[test]
+fn simulate_method_bdf_agrees_and_unknown_methods_are_refused() {
+    let p = model("elbow.msk");
+    let p = p.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["simulate", p, "--experiment", "exp1", "--dt", "0.05"];
+        args.extend_from_slice(extra);
+        csv(&succeeds(&args)).1
+    };
+    let dopri = run(&["--method", "dopri5", "--rtol", "1e-10"]);
+    let bdf = run(&["--method", "bdf", "--rtol", "1e-10"]);
+    assert_eq!(dopri.len(), bdf.len());
+    for (a, b) in dopri.iter().zip(&bdf) {
+        assert!((a[1] - b[1]).abs() < 1e-6, "theta: dopri5 {a:?}, bdf {b:?}");
+    }
+    assert_eq!(
+        run(&[]),
+        run(&["--method", "dopri5"]),
+        "auto is dopri5 here"
+    );
+    let err = fails(&["simulate", p, "--method", "radau"]);
+    assert!(
+        err.starts_with("error: --method radau:") && err.contains("auto, dopri5, bdf or rk4"),
+        "{err}"
+    );
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/data/elbow_P2_exp2.csv");
+    let data = format!("{}@exp2", data.display());
+    let err = fails(&["fit", p, "--data", &data, "--integrator", "euler"]);
+    assert!(err.starts_with("error: --integrator euler:"), "{err}");
+}
+
 #[test]
 fn bad_times_name_the_argument() {
     let p = model("pendulum.msk");

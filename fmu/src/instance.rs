@@ -141,14 +141,16 @@ impl Instance {
         *self = Instance::new(self.shared.clone());
     }
 
+    /// Dopri5, or BDF in the modes where the model is stiff (as `msk
+    /// simulate` chooses by default), at the master's tolerance if given.
     pub(crate) fn method(&self) -> Method {
         let s = &self.shared.res.settings;
         match self.tolerance {
-            Some(r) => Method::Dopri5 {
+            Some(r) => Method::Auto {
                 rtol: r,
                 atol: r * 1e-2,
             },
-            None => Method::Dopri5 {
+            None => Method::Auto {
                 rtol: s.rtol,
                 atol: s.atol,
             },

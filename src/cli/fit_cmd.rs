@@ -52,6 +52,10 @@ pub struct FitArgs {
     pub sync: bool,
     #[arg(long, default_value_t = 1e-9)]
     pub rtol: f64,
+    /// Integrator of the simulations: auto (dopri5, or bdf where the model
+    /// is stiff), dopri5 or bdf (implicit, for stiff models).
+    #[arg(long, default_value = "auto")]
+    pub integrator: String,
     /// Write an SVG of measured vs simulated and the residual.
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -306,7 +310,14 @@ pub fn fit_options(a: &FitArgs) -> Result<FitOptions> {
             a.rtol
         )));
     }
+    let integrator = crate::sim::implicit::Integrator::parse(&a.integrator).ok_or_else(|| {
+        Error::msg(format!(
+            "--integrator {}: unknown integrator (use auto, dopri5 or bdf)",
+            a.integrator
+        ))
+    })?;
     Ok(FitOptions {
+        integrator,
         subject: a.subject.clone(),
         sets: a.sets.clone(),
         estimate: if a.estimate.is_empty() {

@@ -59,14 +59,16 @@ pub struct SimulateArgs {
     /// Output interval (default 5 ms, the thesis's 200 Hz).
     #[arg(long)]
     pub dt: Option<String>,
-    /// Relative tolerance of Dopri5.
+    /// Relative tolerance of dopri5 and bdf.
     #[arg(long, default_value_t = 1e-8)]
     pub rtol: f64,
-    /// Absolute tolerance of Dopri5 (default rtol/100).
+    /// Absolute tolerance of dopri5 and bdf (default rtol/100).
     #[arg(long)]
     pub atol: Option<f64>,
-    /// Integrator: dopri5 (adaptive) or rk4 (fixed step).
-    #[arg(long, default_value = "dopri5")]
+    /// Integrator: auto (dopri5, or bdf where the model is stiff), dopri5
+    /// (adaptive, explicit), bdf (adaptive, implicit, for stiff models such
+    /// as compliant tendons) or rk4 (fixed step).
+    #[arg(long, default_value = "auto")]
     pub method: String,
     /// Step of rk4.
     #[arg(long, default_value = "1ms")]
@@ -241,23 +243,28 @@ fn parse_time(flag: &str, text: &str) -> Result<f64> {
 }
 
 fn parse_method(name: &str, rtol: f64, atol: Option<f64>, step: &str) -> Result<Method> {
-    match name {
-        "dopri5" => {
-            let atol = atol.unwrap_or(rtol * 1e-2);
-            if !(rtol > 0.0 && rtol < 1.0 && atol > 0.0) {
-                return Err(Error::msg(format!(
-                    "--rtol {rtol}: tolerances must lie in (0, 1)"
-                )));
-            }
-            Ok(Method::Dopri5 { rtol, atol })
-        }
-        "rk4" => Ok(Method::Rk4 {
+    if name == "rk4" {
+        return Ok(Method::Rk4 {
             step: parse_time("--step", step)?,
-        }),
-        other => Err(Error::msg(format!(
-            "--method {other}: unknown integrator (use dopri5 or rk4)"
-        ))),
+        });
     }
+    adaptive_method("--method", name, rtol, atol)
+}
+
+/// An adaptive integrator by name (`flag` names the option in errors).
+fn adaptive_method(flag: &str, name: &str, rtol: f64, atol: Option<f64>) -> Result<Method> {
+    let Some(kind) = sim::implicit::Integrator::parse(name) else {
+        return Err(Error::msg(format!(
+            "{flag} {name}: unknown integrator (use auto, dopri5, bdf or rk4)"
+        )));
+    };
+    let atol = atol.unwrap_or(rtol * 1e-2);
+    if !(rtol > 0.0 && rtol < 1.0 && atol > 0.0 && atol.is_finite()) {
+        return Err(Error::msg(format!(
+            "--rtol {rtol}: tolerances must lie in (0, 1)"
+        )));
+    }
+    Ok(kind.method(rtol, atol))
 }
 
 fn check(m: &ModelArgs) -> Result<()> {

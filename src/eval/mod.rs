@@ -8,7 +8,7 @@ use crate::ir::Model;
 use crate::ir::expr::NodeId;
 use nalgebra::{DMatrix, DVector};
 use std::collections::HashMap;
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, OnceLock, RwLock};
 use tape::{Program, Registers};
 
 /// Programs specialized to switch modes, compiled on first use and shared
@@ -148,6 +148,9 @@ pub struct Evaluator {
     /// Roots of `rhs`: M (n*n), f (n), other, then per friction
     /// [velocity, jacobian (n), torque].
     friction_base: usize,
+    /// d(x')/dx, differentiated on first use (the implicit integrator's
+    /// Newton matrix) and shared by clones.
+    state_jacobian: Arc<OnceLock<Arc<jacobian::Jacobian>>>,
 }
 
 /// Scratch memory of one evaluation context.
@@ -202,7 +205,20 @@ impl Evaluator {
             n,
             n_other,
             friction_base,
+            state_jacobian: Arc::new(OnceLock::new()),
         }
+    }
+
+    /// The exact Jacobian of the right-hand side against the states.
+    pub fn state_jacobian(&self) -> Arc<jacobian::Jacobian> {
+        self.state_jacobian
+            .get_or_init(|| {
+                let knowns: Vec<crate::ir::expr::Node> = (0..self.n_states())
+                    .map(|i| crate::ir::expr::Node::State(i as u32))
+                    .collect();
+                Arc::new(jacobian::Jacobian::new(&self.model, &knowns, &[]))
+            })
+            .clone()
     }
 
     pub fn dof(&self) -> usize {

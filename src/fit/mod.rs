@@ -104,6 +104,8 @@ pub struct FitOptions {
     /// duration (the elbow's 2 s) within the data.
     pub window: Option<(f64, f64)>,
     pub rtol: f64,
+    /// The simulations' integrator (tolerances `rtol`, `rtol / 100`).
+    pub integrator: crate::sim::implicit::Integrator,
     pub objective: Objective,
     pub optimizer: Optimizer,
     pub seeds: Seeds,
@@ -121,6 +123,7 @@ impl Default for FitOptions {
             per_trial: Vec::new(),
             window: None,
             rtol: 1e-9,
+            integrator: crate::sim::implicit::Integrator::Auto,
             objective: Objective::LeastSquares,
             optimizer: Optimizer::LevenbergMarquardt,
             seeds: Seeds::Guess,
@@ -522,10 +525,7 @@ impl Problem {
             model_name: trials[0].ev.model.name.clone(),
             trials,
             vars,
-            method: Method::Dopri5 {
-                rtol: opts.rtol,
-                atol: opts.rtol * 1e-2,
-            },
+            method: opts.integrator.method(opts.rtol, opts.rtol * 1e-2),
             objective: opts.objective,
             evals: AtomicUsize::new(0),
             progress,

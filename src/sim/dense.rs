@@ -23,8 +23,79 @@ pub enum Dense {
         y: Vec<Vec<f64>>,
         f: Vec<Vec<f64>>,
     },
+    /// An implicit solver's own interpolant, step by step (see `Steps`).
+    Steps(Steps),
     /// A single point (zero-length segment).
     Point(Vec<f64>),
+}
+
+/// Points of an interpolating polynomial on each step.
+pub const NODES: usize = 6;
+
+/// A solver's continuous extension kept as its values at `NODES` equally
+/// spaced points of each step: BDF's interpolant is a polynomial of degree
+/// at most its order (at most 5), so these values give it back exactly,
+/// without keeping the solver alive.
+#[derive(Clone, Debug, Default)]
+pub struct Steps {
+    /// Step boundaries, increasing: step k spans t[k]..t[k + 1].
+    pub t: Vec<f64>,
+    /// Per step, `NODES` states (the first at t[k], the last at t[k + 1]).
+    pub y: Vec<[Vec<f64>; NODES]>,
+}
+
+impl Steps {
+    /// The node times of a step from a to b.
+    pub fn nodes(a: f64, b: f64) -> [f64; NODES] {
+        let mut n = [a; NODES];
+        for (i, ni) in n.iter_mut().enumerate().skip(1) {
+            *ni = a + (b - a) * i as f64 / (NODES - 1) as f64;
+        }
+        n[NODES - 1] = b;
+        n
+    }
+
+    /// Adds the step ending at `t` (starting at the last end, or `t0`).
+    pub fn push(&mut self, t0: f64, t: f64, values: [Vec<f64>; NODES]) {
+        if self.t.is_empty() {
+            self.t.push(t0);
+        }
+        self.t.push(t);
+        self.y.push(values);
+    }
+
+    fn at(&self, t: f64, out: &mut Vec<f64>) {
+        let Some(last) = self.y.len().checked_sub(1) else {
+            return;
+        };
+        let k = self
+            .t
+            .partition_point(|&x| x <= t)
+            .saturating_sub(1)
+            .min(last);
+        let (a, b) = (self.t[k], self.t[k + 1]);
+        let ys = &self.y[k];
+        // Lagrange form on the equally spaced nodes, in the step's own
+        // coordinate s in [0, NODES - 1].
+        let s = if b > a {
+            ((t - a) / (b - a)).clamp(0.0, 1.0) * (NODES - 1) as f64
+        } else {
+            0.0
+        };
+        out.clear();
+        out.resize(ys[0].len(), 0.0);
+        for (i, yi) in ys.iter().enumerate() {
+            let mut w = 1.0;
+            for j in 0..NODES {
+                if j != i {
+                    w *= (s - j as f64) / (i as f64 - j as f64);
+                }
+            }
+            for (o, v) in out.iter_mut().zip(yi) {
+                *o += w * v;
+            }
+        }
+    }
 }
 
 impl Dense {
@@ -66,6 +137,7 @@ impl Dense {
                     );
                 }
             }
+            Dense::Steps(s) => s.at(t, out),
             Dense::Point(p) => out.clone_from(p),
         }
     }

@@ -7,11 +7,14 @@
 //! checked; when one has the wrong sign for its mode, its zero crossing is
 //! located on the step's continuous extension (Illinois method), the
 //! integration restarts there in the new mode. Results therefore do not
-//! depend on the output grid.
+//! depend on the output grid. Stiff models (compliant tendons at
+//! physiological stiffness) are integrated by BDF with the exact Jacobian,
+//! with the same event handling (`implicit`).
 
 pub mod csv;
 pub mod dense;
 pub mod grid_run;
+pub mod implicit;
 pub use grid_run::{GridRun, run_on_grid, run_on_grid_with};
 
 use crate::diag::{Error, Result};
@@ -31,6 +34,23 @@ pub enum Method {
     Dopri5 { rtol: f64, atol: f64 },
     /// Classical Runge-Kutta with a fixed step.
     Rk4 { step: f64 },
+    /// Variable-order BDF (diffsol) with the exact Jacobian: stiff models.
+    Bdf { rtol: f64, atol: f64 },
+    /// Dopri5, or BDF in the modes where the model is stiff (decided per
+    /// mode from the Jacobian's spectral radius, `implicit::STIFF_RATE`).
+    Auto { rtol: f64, atol: f64 },
+}
+
+impl Method {
+    /// The tolerances of an adaptive method.
+    pub fn tolerances(self) -> Option<(f64, f64)> {
+        match self {
+            Method::Dopri5 { rtol, atol }
+            | Method::Bdf { rtol, atol }
+            | Method::Auto { rtol, atol } => Some((rtol, atol)),
+            Method::Rk4 { .. } => None,
+        }
+    }
 }
 
 impl Default for Method {
@@ -419,6 +439,7 @@ pub struct Stepper<'e> {
     events_here: usize,
     last_event_t: f64,
     tiny_run: u32,
+    stiffness: implicit::StiffnessCache,
 }
 
 /// How one solver run ended.
@@ -505,8 +526,9 @@ impl<'e> Stepper<'e> {
             events_here: 0,
             last_event_t: f64::NEG_INFINITY,
             tiny_run: 0,
+            stiffness: implicit::StiffnessCache::default(),
         };
-        if let Method::Dopri5 { rtol, atol } = method
+        if let Some((rtol, atol)) = method.tolerances()
             && !(rtol > 0.0 && atol > 0.0 && rtol.is_finite() && atol.is_finite())
         {
             return Err(Error::msg(format!(
@@ -901,6 +923,14 @@ impl<'e> Stepper<'e> {
         match self.method {
             Method::Dopri5 { rtol, atol } => self.integrate_dopri(t_end, rtol, atol),
             Method::Rk4 { step } => self.integrate_rk4(t_end, step),
+            Method::Bdf { rtol, atol } => self.integrate_bdf(t_end, rtol, atol),
+            Method::Auto { rtol, atol } => {
+                if self.stiff_here() {
+                    self.integrate_bdf(t_end, rtol, atol)
+                } else {
+                    self.integrate_dopri(t_end, rtol, atol)
+                }
+            }
         }
     }
 
