@@ -795,6 +795,17 @@ fn two_effects_at_once_friction_and_sensor_offset() {
 /// Elbow trials of subject P2 (2 s, 2 mrad noise) simulated from `truth`
 /// reading `output`, diagnosed with the declared elbow model.
 fn elbow_case(truth: &str, output: &str, exps: &[&str], seed: u64) -> Diagnosis {
+    elbow_case_estimating(truth, output, exps, seed, None)
+}
+
+/// `elbow_case` estimating only `estimate` (the model's estimates if None).
+fn elbow_case_estimating(
+    truth: &str,
+    output: &str,
+    exps: &[&str],
+    seed: u64,
+    estimate: Option<&[&str]>,
+) -> Diagnosis {
     let sigma = 2e-3;
     let specs: Vec<TrialSpec> = exps
         .iter()
@@ -819,6 +830,7 @@ fn elbow_case(truth: &str, output: &str, exps: &[&str], seed: u64) -> Diagnosis 
     let opts = DiagnoseOptions {
         fit: FitOptions {
             subject: Some("P2".into()),
+            estimate: estimate.map(|e| e.iter().map(|s| s.to_string()).collect()),
             ..FitOptions::default()
         },
         ..DiagnoseOptions::default()
@@ -856,6 +868,28 @@ fn muscle_tone_found_on_two_elbow_trials() {
     assert!(truth.contains("tone 2 N"));
     let d = elbow_case(&truth, "theta", &["exp2", "exp3"], 41);
     adopts(&d, &["muscle_tone"], &[("tone_biceps", 2.0)], 2e-3);
+}
+
+/// A biceps tendon of 500 N/m (in series with the muscle's 218 N/m spring,
+/// which it softens by a third), hidden from a model whose muscles are
+/// known (a compliant tendon is not offered where the muscle's damper is
+/// fitted, since the fit may take it to zero): the compliance is adopted
+/// and its stiffness recovered.
+#[test]
+fn tendon_compliance_found_on_two_elbow_trials() {
+    let truth = model_text("elbow.msk").replace(
+        "  tendon rigid x1t\n",
+        "  tendon compliant slack x1t stiffness 500 N/m\n",
+    );
+    assert!(truth.contains("stiffness 500 N/m"));
+    let estimate = ["b_arm", "k_lim", "b_lim"];
+    let d = elbow_case_estimating(&truth, "theta", &["exp2", "exp3"], 47, Some(&estimate));
+    adopts(
+        &d,
+        &["tendon_compliance"],
+        &[("k_tendon_biceps", 500.0)],
+        2e-3,
+    );
 }
 
 #[test]

@@ -12,16 +12,11 @@
 //! or shape), sensor_offset and time_delay (a `sensor` reading the
 //! measured quantity, or `offset`/`delay` added to one), gravity_tilt
 //! (`gravity ... angle`), activation_dynamics (`activation` on a driven
-//! contractile input) and muscle_tone (`tone` in a muscle).
-//! tendon_compliance is not offered: see `NOT_OFFERED`.
+//! contractile input), muscle_tone (`tone` in a muscle) and
+//! tendon_compliance (a rigid tendon made `compliant`, integrated by BDF
+//! where it is stiff).
 
-use crate::syntax::ast::{File, GravityDir, InertiaSpec, SegmentKind};
-
-/// Library names of docs/design.md that this library does not add, and why.
-pub const NOT_OFFERED: &[(&str, &str)] = &[(
-    "tendon_compliance",
-    "a compliant tendon in series with the muscle damper has a time constant b/k of microseconds: the explicit integrator cannot take it",
-)];
+use crate::syntax::ast::{File, GravityDir, InertiaSpec, MuscleKind, SegmentKind, Tendon};
 
 /// A new estimated parameter of an effect (bounds and guess in SI).
 #[derive(Clone, Debug)]
@@ -225,6 +220,7 @@ pub fn candidates(
     measured: &[Measured],
     driven: &[String],
     scales: Scales,
+    estimated: Option<&[String]>,
 ) -> Vec<Candidate> {
     let mut e = Edit {
         text,
@@ -243,6 +239,7 @@ pub fn candidates(
     gravity_effects(&mut e, file);
     muscle_effects(&mut e, file, driven);
     tone_effects(&mut e, file, scales);
+    tendon_effects(&mut e, file, estimated);
     e.out
 }
 
@@ -665,6 +662,75 @@ fn tone_effects(e: &mut Edit, file: &File, scales: Scales) {
             at,
             vec![p],
             vec![ins],
+            d,
+        );
+    }
+}
+
+/// Tendon stiffness bounds (N/m): from far more compliant than a muscle's
+/// passive spring (where the series tendon halves it) to physiological
+/// tendons (1e5-1e6 N/m), indistinguishable from rigid in joint motion.
+const TENDON_STIFFNESS: (f64, f64, f64) = (10.0, 1e6, 1e4);
+
+/// Whether a fit moves parameter `name`: named in the `--estimate` list,
+/// or without one declared `estimate` (in the model or a subject).
+fn may_be_fitted(file: &File, estimated: Option<&[String]>, name: &str) -> bool {
+    match estimated {
+        Some(list) => list.iter().any(|n| n == name),
+        None => {
+            file.params
+                .iter()
+                .any(|p| p.name.name == name && p.estimate.is_some())
+                || file
+                    .subjects
+                    .iter()
+                    .flat_map(|s| &s.estimates)
+                    .any(|s| s.name.name == name)
+        }
+    }
+}
+
+/// A compliant tendon in place of each rigid one of a modified Hill muscle
+/// with a damper: `tendon rigid L` becomes `tendon compliant slack L
+/// stiffness K`. Not where the damper is itself fitted: the fit may take it
+/// to zero (it is often not pinned down), where the bulk length in series
+/// with a compliant tendon is undetermined.
+fn tendon_effects(e: &mut Edit, file: &File, estimated: Option<&[String]>) {
+    for m in &file.muscles {
+        let Some(Tendon::Rigid(len)) = &m.tendon else {
+            continue;
+        };
+        let Some(damper) = &m.damper else { continue };
+        let fitted = damper
+            .as_name()
+            .is_some_and(|n| may_be_fitted(file, estimated, &n));
+        if m.kind != MuscleKind::ModifiedHill || fitted {
+            continue;
+        }
+        let Some(rigid) = e.text[m.span.start..len.span.start].rfind("rigid") else {
+            continue;
+        };
+        let rigid = m.span.start + rigid;
+        let mn = &m.name.name;
+        let (lo, hi, guess) = TENDON_STIFFNESS;
+        let p = e.param(&format!("k_tendon_{mn}"), "N/m", 1.0, lo, hi, guess, None);
+        let edits = vec![
+            (rigid, "rigid".len(), "compliant slack".to_string()),
+            (len.span.end, 0, format!(" stiffness {}", p.name)),
+        ];
+        let d = format!(
+            "a compliant tendon in muscle `{mn}`: `tendon compliant slack {} stiffness {}`",
+            &e.text[len.span.start..len.span.end],
+            p.name
+        );
+        let at = line_start(e.text, m.span.start);
+        e.push(
+            "tendon_compliance",
+            mn,
+            &format!("muscle {mn}"),
+            at,
+            vec![p],
+            edits,
             d,
         );
     }

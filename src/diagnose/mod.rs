@@ -222,9 +222,6 @@ pub fn diagnose(
                 .map(move |n| format!("data {}: {n}", t.label))
         })
         .collect();
-    for (e, why) in effects::NOT_OFFERED {
-        notes.push(format!("{e}: not tried ({why})"));
-    }
     let mut current = Model {
         text: source.text.clone(),
         effects: Vec::new(),

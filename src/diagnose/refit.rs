@@ -56,6 +56,7 @@ impl Ctx<'_> {
             &self.measured,
             &self.driven,
             self.scales,
+            self.opts.fit.estimate.as_deref(),
         ))
     }
 

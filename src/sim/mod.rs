@@ -604,6 +604,8 @@ impl<'e> Stepper<'e> {
     /// New parameter values between steps; modes are re-derived.
     pub fn set_params(&mut self, params: &[f64]) {
         self.ev.set_params(&mut self.ws.borrow_mut(), params);
+        // A stiffness may have changed: `Auto` decides again.
+        self.stiffness = implicit::StiffnessCache::default();
         // Signals that do not vary in time may still read parameters.
         if let Some(u) = &mut self.static_u {
             let m = self.modes.borrow().switches.clone();
