@@ -199,7 +199,9 @@ pub fn render_all(source: Option<&Source>, diagnostics: &[Diagnostic]) -> String
                 let len = len
                     .min(src.text.len().saturating_sub(start))
                     .max(usize::from(start < src.text.len()));
-                md = md.with_label(LabeledSpan::new(d.label.clone(), start, len));
+                // A label that only repeats the message says nothing new.
+                let label = d.label.clone().filter(|l| *l != d.message);
+                md = md.with_label(LabeledSpan::new(label, start, len));
                 if let Some(h) = &d.help {
                     md = md.with_help(h.clone());
                 }
@@ -207,7 +209,7 @@ pub fn render_all(source: Option<&Source>, diagnostics: &[Diagnostic]) -> String
                     .with_source_code(NamedSource::new(src.name.clone(), src.text.clone()));
                 let mut s = String::new();
                 if handler.render_report(&mut s, report.as_ref()).is_ok() {
-                    out.push_str(&s);
+                    out.push_str(without_headline(&s));
                 }
             }
             _ => {
@@ -219,6 +221,19 @@ pub fn render_all(source: Option<&Source>, diagnostics: &[Diagnostic]) -> String
         }
     }
     out
+}
+
+/// miette's report without its own headline (the message, wrapped, after
+/// `×` or `⚠`): the `severity: file:line:col: message` line above already
+/// says it, so the report starts at the snippet.
+fn without_headline(report: &str) -> &str {
+    match report.find('╭') {
+        Some(i) => {
+            let line_start = report[..i].rfind('\n').map_or(0, |j| j + 1);
+            &report[line_start..]
+        }
+        None => report,
+    }
 }
 
 #[cfg(test)]
@@ -242,5 +257,19 @@ mod tests {
         let text = render_all(Some(&s), &[d]);
         assert!(text.contains("a.msk:2:11"), "{text}");
         assert!(text.contains("help"), "{text}");
+        assert_eq!(text.matches("unit mismatch").count(), 1, "{text}");
+    }
+
+    #[test]
+    fn the_message_is_said_once_with_a_label_that_repeats_it() {
+        let s = Source::new("a.msk", "model a\nparam k = 3 kg\n");
+        let long = "a long message ".repeat(20);
+        let d = Diagnostic::warning(long.trim())
+            .at(Span::new(18, 22))
+            .label(long.trim());
+        let text = render_all(Some(&s), &[d]);
+        assert_eq!(text.matches("a long message").count(), 20, "{text}");
+        assert!(text.starts_with("warning: a.msk:2:11: a long"), "{text}");
+        assert!(text.contains("param k = 3 kg"), "{text}");
     }
 }

@@ -97,3 +97,85 @@ fn memory_of_a_long_run_on_a_coarse_grid_follows_the_grid() {
         assert!((a[0] - b[0]).abs() < 1e-12, "{a:?} vs {b:?}");
     }
 }
+
+#[test]
+fn a_very_stiff_model_fails_after_a_fraction_of_its_budget_with_the_time_reached() {
+    // k_p = 1e12 N/m holds the explicit step near 1e-6 s: 10 s would take
+    // about 7e6 steps. The run ends when its steady rate projects past the
+    // budget, after 100,000 steps, not after the budget's 2,000,000.
+    let c = load("hill_modified.msk", None, None, &["k_p=1e12N/m"]);
+    let (e, steps) = stepper_error(&c, dopri(1e-8), 10.0);
+    assert!(e.contains("would need about"), "{e}");
+    assert!(e.contains("reaching t = "), "{e}");
+    assert!(e.contains("mean step of"), "{e}");
+    assert!(e.contains("very stiff"), "{e}");
+    assert!(steps <= 101_000, "{steps} steps");
+}
+
+#[test]
+fn a_resting_elbow_simulates_to_ten_thousand_seconds() {
+    let c = load("elbow.msk", None, None, &[]);
+    let ev = Evaluator::new(c.model.clone());
+    let mut st = Stepper::new(&ev, None, 0.0, None, Inputs::Model, Method::default()).unwrap();
+    let times: Vec<f64> = (0..=10).map(|k| k as f64 * 1000.0).collect();
+    let names = vec!["theta".to_string(), "theta_dot".to_string()];
+    let rows = st
+        .run_sampled_observing(&times, &names, &mut |_| {})
+        .unwrap_or_else(|e| panic!("{}", e.render()));
+    // At rest long before: the same angle at every sample, no motion.
+    for r in &rows[1..] {
+        assert!((r[0] - rows[1][0]).abs() < 1e-9, "{rows:?}");
+        assert!(r[1].abs() < 1e-9, "{rows:?}");
+    }
+    // Resting costs few steps: the step grows with the time at rest.
+    assert!(st.stats.steps < 200_000, "{} steps", st.stats.steps);
+}
+
+#[test]
+fn a_fit_with_a_trial_that_cannot_be_simulated_names_it_and_why() {
+    let dir = std::env::temp_dir().join(format!("msk-trialfail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let msk = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_msk"))
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .expect("run msk")
+    };
+    let model = model("hill_modified.msk");
+    let model = model.to_str().unwrap();
+    let sim = msk(&[
+        "simulate",
+        model,
+        "--experiment",
+        "step",
+        "--t-end",
+        "2",
+        "--dt",
+        "10ms",
+        "--outputs",
+        "x",
+        "-o",
+        "h.csv",
+    ]);
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    // The second trial's block weighs a picogram: no step size can follow it.
+    std::fs::write(
+        dir.join("trials.toml"),
+        "[[trial]]\ndata = \"h.csv\"\nexperiment = \"step\"\n\n[[trial]]\ndata = \"h.csv\"\nexperiment = \"step\"\nset = [\"m=1e-12kg\"]\nlabel = \"feather\"\n",
+    )
+    .unwrap();
+    let out = msk(&["fit", model, "--trials", "trials.toml"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("every start failed: trial feather: simulation: "),
+        "{err}"
+    );
+    assert!(err.contains("at t = "), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

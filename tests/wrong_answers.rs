@@ -290,3 +290,72 @@ fn an_unused_let_is_checked_and_reported() {
         c.render_warnings()
     );
 }
+
+#[test]
+fn a_length_column_in_millimetres_without_a_unit_is_doubted() {
+    use msk::fit::{FitOptions, Problem, Seeds, TrialSpec};
+    let dir = std::env::temp_dir().join(format!("msk-mm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_msk"))
+        .args([
+            "simulate",
+            repo("models/hill_modified.msk").to_str().unwrap(),
+            "--experiment",
+            "step",
+            "--t-end",
+            "2",
+            "--dt",
+            "10ms",
+            "--outputs",
+            "x",
+            "-o",
+        ])
+        .arg(dir.join("h.csv"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join("h.csv")).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let session = msk::session::Session::new(msk::diag::Source::new(
+        "models/hill_modified.msk",
+        std::fs::read_to_string(repo("models/hill_modified.msk")).unwrap(),
+    ))
+    .unwrap();
+    let warnings = |header: &str, scale: f64| {
+        let mut lines = vec![header.to_string()];
+        for l in text.lines().skip(1) {
+            let (t, x) = l.split_once(',').unwrap();
+            lines.push(format!("{t},{}", x.parse::<f64>().unwrap() * scale));
+        }
+        let (table, units) = msk::data::parse_csv("h.csv", &lines.join("\n")).unwrap();
+        let spec = TrialSpec {
+            label: "step".into(),
+            table,
+            units,
+            experiment: Some("step".into()),
+            sets: vec![],
+        };
+        let opts = FitOptions {
+            seeds: Seeds::Guess,
+            max_iter: 1,
+            ..FitOptions::default()
+        };
+        let pb = Problem::new(&session, &[spec], &opts).unwrap();
+        let res = pb.fit(&opts).unwrap();
+        (res.warnings.clone(), res.text())
+    };
+    let (w, text_out) = warnings("time [s],x", 1000.0);
+    assert!(
+        w.iter()
+            .any(|w| w.contains("`x` has no unit, so it is read in m") && w.contains("x [mm]")),
+        "{w:?}"
+    );
+    assert!(text_out.contains(" m, MAE "), "{text_out}");
+    // In metres, or declared in millimetres, no doubt.
+    assert!(warnings("time [s],x", 1.0).0.is_empty());
+    assert!(warnings("time [s],x [mm]", 1000.0).0.is_empty());
+}

@@ -1162,15 +1162,29 @@ impl Ctx<'_> {
                 self.push(d);
                 continue;
             };
-            let want = if f.joints[ji].kind == JointKind::Hinge {
-                Dim::TORQUE
+            let hinge = f.joints[ji].kind == JointKind::Hinge;
+            if let (true, Some(at)) = (hinge, u.force) {
+                self.push(
+                    Diagnostic::error(format!(
+                        "`{}` is a hinge: an input on it is a torque, written `torque on {}` (in N m)",
+                        u.joint.name, u.joint.name
+                    ))
+                    .at(at)
+                    .help("`force on JOINT` is for a slider"),
+                );
+                continue;
+            }
+            // A slider's input is a force, written `force on` (or, as
+            // before, `torque on`): in N either way.
+            let (want, what) = if hinge {
+                (Dim::TORQUE, "torque")
             } else {
-                Dim::FORCE
+                (Dim::FORCE, "force")
             };
             if !u.unit.0.dim.compatible(want) {
                 self.push(
                     Diagnostic::error(format!(
-                        "unit mismatch: a torque input on `{}` must be in {}",
+                        "unit mismatch: a {what} input on `{}` must be in {}",
                         u.joint.name,
                         show_dim(want)
                     ))

@@ -73,8 +73,9 @@ impl Diagnosis {
 
     pub fn text(&self) -> String {
         let mut s = format!("{}\n", self.headline());
+        let u = self.fit.residual_unit();
         s.push_str(&format!(
-            "before: RMSE {:.4e}  MAE {:.4e}\nafter:  RMSE {:.4e}  MAE {:.4e}\nnoise floor {:.3e}\n",
+            "before: RMSE {:.4e} {u}  MAE {:.4e} {u}\nafter:  RMSE {:.4e} {u}  MAE {:.4e} {u}\nnoise floor {:.3e} {u}\n",
             self.before.rmse, self.before.mae, self.after.rmse, self.after.mae, self.noise_floor
         ));
         for e in &self.equivalences {
@@ -102,7 +103,7 @@ impl Diagnosis {
         s.push_str("candidates (dBIC against the model before each stage, judged with the candidate's noise; starts reaching the best / run):\n");
         for c in &self.candidates {
             s.push_str(&format!(
-                "  [{}] {:<22} {:<10} dBIC {:>10.1}  RMSE {:.4e}  starts {}/{}{}{}\n",
+                "  [{}] {:<22} {:<10} dBIC {:>10.1}  RMSE {:.4e} {u}  starts {}/{}{}{}\n",
                 c.stage,
                 c.effect,
                 c.target,

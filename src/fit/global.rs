@@ -116,7 +116,9 @@ impl Problem {
                 .filter_map(|s| self.optimize_from(s, optimizer, max_iter))
                 .collect();
             starts.extend(found);
-            if reproduced(&starts) >= 2 || tried >= max_starts.max(2) {
+            // Every start of the first batch failed (a trial that cannot
+            // be simulated): more starts would fail the same way, slowly.
+            if reproduced(&starts) >= 2 || tried >= max_starts.max(2) || starts.is_empty() {
                 break;
             }
             batch = self.design(next, per_batch);

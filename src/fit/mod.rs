@@ -12,6 +12,7 @@
 pub mod columns;
 pub mod global;
 pub mod lm;
+mod plausible;
 mod starts;
 pub mod stats;
 
@@ -196,6 +197,29 @@ pub struct Problem {
     pub objective: Objective,
     evals: AtomicUsize,
     pub progress: Option<Progress>,
+    /// The first trial simulation that failed, and why (what a fit whose
+    /// every start fails reports).
+    failure: std::sync::Mutex<Option<String>>,
+}
+
+/// The step budget of one trial simulation in a fit: a trial of a few
+/// seconds takes thousands of steps, so a simulation that needs more is
+/// stiff or out of scale, and fails in a second or two, not in minutes.
+const FIT_MAX_STEPS: u64 = 500_000;
+
+/// The most samples of one trial a fit compares: a longer record is
+/// thinned to every k-th sample (its residuals are strongly correlated at
+/// such rates anyway, so the effective sample size hardly changes).
+const MAX_TRIAL_SAMPLES: usize = 100_000;
+
+/// Every k-th of the window's samples when there are more than `max`,
+/// and k (1 when all are kept).
+fn thin(keep: Vec<usize>, max: usize) -> (Vec<usize>, usize) {
+    if keep.len() <= max {
+        return (keep, 1);
+    }
+    let k = keep.len().div_ceil(max);
+    (keep.into_iter().step_by(k).collect(), k)
 }
 
 fn col_err(table: &Table, col: &str, msg: String) -> Error {
@@ -342,32 +366,6 @@ fn bind_columns(spec: &TrialSpec, model: &Model, keep: &[usize]) -> Result<(Vec<
     Ok((columns, inputs))
 }
 
-/// An angle column without a unit is read in radians; values beyond two
-/// turns are no joint angle in radians, most likely degrees.
-fn angle_unit_doubts(spec: &TrialSpec, columns: &[Column]) -> Vec<String> {
-    let unitless = |n: &str| {
-        spec.units
-            .iter()
-            .find(|u| u.name == n)
-            .is_none_or(|u| u.unit.is_none())
-    };
-    columns
-        .iter()
-        .filter(|c| c.dim == Dim::ANGLE && unitless(&c.data))
-        .filter_map(|c| {
-            let top = c.measured.iter().map(|v| v.abs()).fold(0.0, f64::max);
-            (top > 4.0 * std::f64::consts::PI).then(|| {
-                format!(
-                    "column `{}` has no unit, so it is read in rad, but its values reach {top:.4} ({:.0} deg): if it is in degrees, write `{} [deg]` in the header",
-                    c.data,
-                    top.to_degrees(),
-                    c.data
-                )
-            })
-        })
-        .collect()
-}
-
 /// One trial: its variant of the model compiled (once, by the session)
 /// and its data bound.
 fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<Trial> {
@@ -381,8 +379,34 @@ fn bind_trial(session: &Session, spec: &TrialSpec, opts: &FitOptions) -> Result<
     let model = c.model.clone();
     let table = &spec.table;
     let keep = window_samples(table, &model, opts.window)?;
+    let n_window = keep.len();
+    let (keep, stride) = thin(keep, MAX_TRIAL_SAMPLES);
     let (columns, inputs) = bind_columns(spec, &model, &keep)?;
-    let warnings = angle_unit_doubts(spec, &columns);
+    // Values implausible for their unit, compared and driving columns alike.
+    let inputs_read: Vec<(&str, Dim, Vec<f64>)> = table
+        .names
+        .iter()
+        .enumerate()
+        .filter_map(|(ci, n)| {
+            let i = model.input_index(n)?;
+            let v = keep.iter().map(|&k| table.columns[ci][k]).collect();
+            Some((n.as_str(), model.inputs[i].unit.dim, v))
+        })
+        .collect();
+    let warnings = plausible::unit_doubts(
+        &spec.units,
+        columns
+            .iter()
+            .map(|c| (c.data.as_str(), c.dim, c.measured.as_slice()))
+            .chain(inputs_read.iter().map(|(n, d, v)| (*n, *d, v.as_slice()))),
+    );
+    let mut warnings = warnings;
+    if stride > 1 {
+        warnings.push(format!(
+            "{n_window} samples in the fit window: one in {stride} is used ({}), at most {MAX_TRIAL_SAMPLES} per trial",
+            keep.len()
+        ));
+    }
     Ok(Trial {
         label: spec.label.clone(),
         experiment: spec.experiment.clone(),
@@ -529,6 +553,7 @@ impl Problem {
             objective: opts.objective,
             evals: AtomicUsize::new(0),
             progress,
+            failure: std::sync::Mutex::new(None),
         })
     }
 
@@ -558,10 +583,27 @@ impl Problem {
 
     /// Simulated values of trial k at its sample times, per column.
     pub fn predict(&self, k: usize, x: &[f64]) -> Result<Vec<Vec<f64>>> {
+        let r = self.simulate_trial(k, x);
+        if let Err(e) = &r
+            && let Ok(mut f) = self.failure.lock()
+            && f.is_none()
+        {
+            *f = Some(format!("trial {}: {}", self.trials[k].label, e.message()));
+        }
+        r
+    }
+
+    /// The first trial simulation that failed in this fit, and why.
+    pub fn first_failure(&self) -> Option<String> {
+        self.failure.lock().ok().and_then(|f| f.clone())
+    }
+
+    fn simulate_trial(&self, k: usize, x: &[f64]) -> Result<Vec<Vec<f64>>> {
         self.evals.fetch_add(1, Ordering::Relaxed);
         let t = &self.trials[k];
         let p = self.trial_params(k, x);
         let mut st = Stepper::new(&t.ev, Some(&p), 0.0, None, t.inputs.clone(), self.method)?;
+        st.max_steps = FIT_MAX_STEPS;
         let t_end = *t.times.last().unwrap_or(&0.0);
         st.advance_to(t_end)?;
         let names: Vec<String> = t.columns.iter().map(|c| c.quantity.clone()).collect();
@@ -808,9 +850,11 @@ impl Problem {
             }
         };
         if starts.is_empty() {
-            return Err(Error::msg(
-                "fit: every start failed (the simulation fails at the seeds; check the bounds and guesses)",
-            ));
+            return Err(Error::msg(match self.first_failure() {
+                Some(f) => format!("fit: every start failed: {f}"),
+                None => "fit: every start failed (the simulation fails at the seeds)".into(),
+            })
+            .with_help("check the bounds and guesses, and that trial's settings"));
         }
         let mut best = starts
             .iter()
@@ -1255,10 +1299,15 @@ impl FitResult {
         })
     }
 
+    /// The unit of the RMSE and MAE: the weighted residuals are in the
+    /// first column's unit.
+    pub fn residual_unit(&self) -> &str {
+        self.columns.first().map(|c| c.unit.as_str()).unwrap_or("")
+    }
+
     /// A readable summary.
     pub fn text(&self) -> String {
-        // The weighted residuals are in the first column's unit.
-        let unit = self.columns.first().map(|c| c.unit.as_str()).unwrap_or("");
+        let unit = self.residual_unit();
         let mut s = format!(
             "fit of `{}`: RMSE {:.4e} {unit}, MAE {:.4e} {unit} over {} samples ({} trial(s)); {} simulations, {:.2} s\n",
             self.model,
@@ -1428,4 +1477,22 @@ fn nelder_mead(pb: &Problem, x0: &[f64], max_iter: usize) -> Option<Start> {
             format!("stopped after {max_iter} iterations")
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_record_is_thinned_to_the_sample_limit() {
+        let (kept, k) = thin((0..10_000_000).collect(), MAX_TRIAL_SAMPLES);
+        assert_eq!(k, 100);
+        assert_eq!(kept.len(), MAX_TRIAL_SAMPLES);
+        assert_eq!(&kept[..3], &[0, 100, 200]);
+        let (kept, k) = thin((0..500).collect(), MAX_TRIAL_SAMPLES);
+        assert_eq!((kept.len(), k), (500, 1));
+        let (kept, k) = thin((0..100_001).collect(), MAX_TRIAL_SAMPLES);
+        assert_eq!(k, 2);
+        assert!(kept.len() <= MAX_TRIAL_SAMPLES);
+    }
 }

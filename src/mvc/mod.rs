@@ -907,7 +907,7 @@ fn flag_outliers(rows: &mut [Row], outlier_z: f64) {
             return;
         }
         let mut best: Option<(usize, f64, f64)> = None;
-        for &i in &clean {
+        for i in removal_candidates(rows, &clean, &all) {
             let Ok(fit) = fit_curve(CurveKind::Gaussian, &clean_points(rows, &clean, Some(i)))
             else {
                 continue;
@@ -935,6 +935,32 @@ fn flag_outliers(rows: &mut [Row], outlier_z: f64) {
             reason,
         });
     }
+}
+
+/// How many of the rows worst fitted by the curve through all are tried
+/// as the one to remove: refitting without every row would make a long
+/// MVC series cubic in its length (300 rows: minutes).
+const REMOVAL_CANDIDATES: usize = 10;
+
+/// The rows whose removal may improve the fit most: the
+/// `REMOVAL_CANDIDATES` largest standardised residuals of the curve
+/// through all, and the shortest and longest rows (the curve's ends
+/// leverage it most). For a short series that is every row.
+fn removal_candidates(rows: &[Row], clean: &[usize], all: &CurveFit) -> Vec<usize> {
+    let z = |i: usize| ((rows[i].force_n - all.force(rows[i].length_m)) / fit_sd(&rows[i])).abs();
+    let mut by_z = clean.to_vec();
+    by_z.sort_by(|&a, &b| z(b).total_cmp(&z(a)));
+    by_z.truncate(REMOVAL_CANDIDATES);
+    let length = |i: &usize| rows[*i].length_m;
+    let shortest = clean.iter().min_by(|a, b| length(a).total_cmp(&length(b)));
+    let longest = clean.iter().max_by(|a, b| length(a).total_cmp(&length(b)));
+    for &end in [shortest, longest].into_iter().flatten() {
+        if !by_z.contains(&end) {
+            by_z.push(end);
+        }
+    }
+    by_z.sort_unstable();
+    by_z
 }
 
 /// Divides each force by the largest unflagged one (all rows' when every
@@ -1146,4 +1172,59 @@ pub fn write_fitted(
     out.push('\n');
     out.push_str(&text[ce.span.end..]);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(length_m: f64, force_n: f64) -> Row {
+        Row {
+            angle_deg: 0.0,
+            length_m,
+            length_sd_m: 0.0,
+            force_n,
+            force_sd_n: 3.0,
+            normalised: 0.0,
+            measured_n: 0.0,
+            measured_sd_n: 0.0,
+            load_n: 0.0,
+            moment_nm: 0.0,
+            moment_sd_nm: 0.0,
+            moment_arm_m: 0.0,
+            length_param_sd_m: 0.0,
+            force_param_sd_n: 0.0,
+            sensitivity_per_deg: 0.0,
+            fitted_n: None,
+            flags: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn outliers_of_a_long_series_are_found_among_a_few_candidates() {
+        // 300 rows on a Gaussian curve with noise within one SD (10 N, 1 %
+        // of the force), two of them 10 SD off.
+        let mut rows: Vec<Row> = (0..300)
+            .map(|i| {
+                let x = 0.10 + 0.1 * i as f64 / 299.0;
+                let noise = 8.0 * ((i as f64 * 12.9898).sin() * 43_758.545).fract();
+                let planted = if i == 50 || i == 200 { 100.0 } else { 0.0 };
+                row(
+                    x,
+                    1000.0 * (-((x - 0.15) / 0.04f64).powi(2)).exp() + noise + planted,
+                )
+            })
+            .collect();
+        let clean: Vec<usize> = (0..rows.len()).collect();
+        let pts = clean_points(&rows, &clean, None);
+        let all = fit_curve(CurveKind::Gaussian, &pts).unwrap();
+        let candidates = removal_candidates(&rows, &clean, &all);
+        assert!(candidates.len() <= REMOVAL_CANDIDATES + 2, "{candidates:?}");
+        assert!(candidates.contains(&50) && candidates.contains(&200));
+        flag_outliers(&mut rows, 3.0);
+        let flagged: Vec<usize> = (0..rows.len())
+            .filter(|&i| rows[i].flags.iter().any(|f| f.kind == "outlier"))
+            .collect();
+        assert_eq!(flagged, vec![50, 200]);
+    }
 }

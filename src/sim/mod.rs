@@ -170,9 +170,11 @@ const CHUNK_STEPS: u64 = 20_000;
 /// Steps below the minimum step that end a run (when they are most of it).
 const TINY_STEPS: u32 = 1000;
 /// After this many steps, a run whose rate projects to more than
-/// `PROJECT_FACTOR` times the budget ends at once instead of at the budget.
+/// `PROJECT_FACTOR` times the budget ends at once instead of at the budget
+/// (a stiff model's step stays at its stability limit, so its rate holds:
+/// it fails after a twentieth of the budget's work, not all of it).
 const PROJECT_AFTER: u64 = 100_000;
-const PROJECT_FACTOR: f64 = 10.0;
+const PROJECT_FACTOR: f64 = 2.0;
 
 /// Limits of one call that integrates toward a target time.
 #[derive(Clone, Copy, Debug)]
@@ -208,12 +210,15 @@ fn abort_error(a: Abort, b: &Budget) -> Error {
             "simulation: more than {} steps before t = {t:.6} s (of {:.6} s); {LIKELY_CAUSE}",
             b.max_steps, b.t_target
         )),
-        Abort::Projected { t, projected } => Error::msg(format!(
-            "simulation: reaching t = {t:.6} s took {} steps, so the run to {:.6} s would need about {projected:.1e}, far over the budget of {}; {LIKELY_CAUSE}",
-            b.steps_before.max(PROJECT_AFTER),
-            b.t_target,
-            b.max_steps
-        )),
+        Abort::Projected { t, projected } => {
+            let steps = b.steps_before.max(PROJECT_AFTER);
+            Error::msg(format!(
+                "simulation: reaching t = {t:.6} s took {steps} steps (a mean step of {:.1e} s), so the run to {:.6} s would need about {projected:.1e}, over the budget of {}; {LIKELY_CAUSE}",
+                (t - b.t_begin) / steps as f64,
+                b.t_target,
+                b.max_steps
+            ))
+        }
     }
 }
 

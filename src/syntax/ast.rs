@@ -391,6 +391,8 @@ pub struct MuscleRole {
 pub struct TorqueInput {
     pub name: Ident,
     pub unit: (Unit, Span),
+    /// Written `force on` (where), rather than `torque on`: for a slider.
+    pub force: Option<Span>,
     pub joint: Ident,
     pub span: Span,
 }

@@ -1,6 +1,7 @@
 //! `.msk` text to AST (pest), with spans on every node.
 
 pub mod ast;
+mod expected;
 
 use crate::diag::{Diagnostic, Error, Result, Source};
 use crate::units::{self, Unit};
@@ -156,33 +157,20 @@ fn pest_error(source: &Arc<Source>, e: pest::error::Error<Rule>) -> Error {
         InputLocation::Pos(p) => (p, p + 1),
         InputLocation::Span((a, b)) => (a, b),
     };
-    let found: String = source
-        .text
-        .get(start..)
-        .unwrap_or("")
-        .chars()
-        .take_while(|c| !c.is_whitespace())
-        .take(20)
-        .collect();
-    let next = source.text.get(start..).and_then(|s| s.chars().next());
-    // Whitespace the grammar does not take (a non-breaking space from a
-    // word processor) looks like a space: name it by its code point.
-    let odd_space = next.filter(|c| c.is_whitespace() && !matches!(c, ' ' | '\t' | '\r' | '\n'));
-    let found_desc = match next {
-        _ if !found.is_empty() => format!("`{found}`"),
-        None => "end of file".to_string(),
-        Some('\n' | '\r') => "end of line".to_string(),
-        Some(c) if odd_space.is_some() => format!(
-            "{} (U+{:04X}), which is not a space the language accepts",
-            if c == '\u{a0}' {
-                "a non-breaking space"
-            } else {
-                "a special space"
-            },
-            c as u32
-        ),
-        Some(c) => format!("`{c}`"),
+    let (found_desc, odd_space) = found_at(&source.text, start);
+    let found = source.text.get(start..).unwrap_or("");
+    // What the parse expected at the farthest point it reached, in a few
+    // words (re-parsed with pest's token tracking, only on this error path).
+    let detail = match &e.variant {
+        ErrorVariant::ParsingError { .. } => expected::expected(&source.text),
+        ErrorVariant::CustomError { .. } => None,
     };
+    if let Some((pos, what)) = detail
+        && pos >= start
+        && pos <= source.text.len()
+    {
+        return located_error(source, pos, &what);
+    }
     let message = match &e.variant {
         ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
             let mut names: Vec<String> = positives.iter().map(readable).collect();
@@ -205,8 +193,66 @@ fn pest_error(source: &Arc<Source>, e: pest::error::Error<Rule>) -> Error {
         .label("here");
     if odd_space.is_some() {
         d = d.help("replace it with a plain space");
-    } else if found.chars().next().is_some_and(|c| c.is_ascii_digit()) || found.contains(['"']) {
-        d = d.help("statements start with a keyword; each number may be followed by a unit such as `m`, `kg`, `deg`");
+    } else if let Some(h) = number_help(found) {
+        d = d.help(h);
+    }
+    Error::in_source(source, vec![d])
+}
+
+/// The hint for a number or a string where a statement should start.
+fn number_help(found: &str) -> Option<&'static str> {
+    let word: String = found.chars().take_while(|c| !c.is_whitespace()).collect();
+    (word.chars().next().is_some_and(|c| c.is_ascii_digit()) || word.contains('"')).then_some(
+        "statements start with a keyword; each number may be followed by a unit such as `m`, `kg`, `deg`",
+    )
+}
+
+/// What was found at a byte offset, for a message: the word there, or
+/// end of line / end of file, or an odd space named by its code point.
+fn found_at(text: &str, start: usize) -> (String, Option<char>) {
+    let found: String = text
+        .get(start..)
+        .unwrap_or("")
+        .chars()
+        .take_while(|c| !c.is_whitespace())
+        .take(20)
+        .collect();
+    let next = text.get(start..).and_then(|s| s.chars().next());
+    let odd_space = next.filter(|c| c.is_whitespace() && !matches!(c, ' ' | '\t' | '\r' | '\n'));
+    let desc = match next {
+        _ if !found.is_empty() => format!("`{found}`"),
+        None => "end of file".to_string(),
+        Some('\n' | '\r') => "end of line".to_string(),
+        Some(c) if odd_space.is_some() => format!(
+            "{} (U+{:04X}), which is not a space the language accepts",
+            if c == '\u{a0}' {
+                "a non-breaking space"
+            } else {
+                "a special space"
+            },
+            c as u32
+        ),
+        Some(c) => format!("`{c}`"),
+    };
+    (desc, odd_space)
+}
+
+/// A syntax error at `pos` naming the few alternatives that fit there.
+fn located_error(source: &Arc<Source>, pos: usize, what: &[String]) -> Error {
+    let (found, odd_space) = found_at(&source.text, pos);
+    let expected = match what {
+        [] => String::new(),
+        [one] => one.clone(),
+        [init @ .., last] => format!("{} or {last}", init.join(", ")),
+    };
+    let end = (pos + 1).min(source.text.len()).max(pos);
+    let mut d = Diagnostic::error(format!("syntax error: expected {expected}, found {found}"))
+        .at(Span::new(pos, end))
+        .label("here");
+    if odd_space.is_some() {
+        d = d.help("replace it with a plain space");
+    } else if let Some(h) = number_help(source.text.get(pos..).unwrap_or("")) {
+        d = d.help(h);
     }
     Error::in_source(source, vec![d])
 }
@@ -380,10 +426,14 @@ impl Builder {
                     let u = it.next().expect("grammar: input unit");
                     let us = span(&u);
                     let unit = (self.unit(u), us);
+                    let kind = it.next().expect("grammar: input kind");
+                    let force = kind.as_str() == "force";
+                    let kind_span = span(&kind);
                     let joint = self.ident(it.next().expect("grammar: input joint"));
                     f.torque_inputs.push(TorqueInput {
                         name,
                         unit,
+                        force: force.then_some(kind_span),
                         joint,
                         span: sp,
                     });
