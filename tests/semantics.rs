@@ -2,7 +2,8 @@
 //! by a model small enough to work out by hand: `step(0) = 0`, the sense
 //! of `gravity ... angle`, what a delayed sensor reads before its delay, a
 //! slider child's orientation, where internal states start, and the exact
-//! kinks of the sarcomere force-length curve.
+//! kinks of the sarcomere force-length curve; and a muscle that spans no
+//! joint is warned about.
 
 mod common;
 
@@ -197,4 +198,15 @@ fn the_sarcomere_kinks_are_gordons_lengths_over_2_125_um() {
     assert!((at(mid) - 0.42).abs() < 1e-12);
     // Rounded kinks (0.598 for 1.27/2.125) would miss by up to 2 %.
     assert!((at(0.6) - 0.84 * (0.6 - 1.27 / 2.125) / (0.4 / 2.125)).abs() < 1e-12);
+}
+
+#[test]
+fn a_muscle_spanning_no_joint_is_warned_about() {
+    let text = pendulum(
+        "9.81 m/s^2 down",
+        "muscle idle modified_hill {\n  path bar at 0.02 m -> bar at 0.08 m\n  rest 0.05 m\n  spring 10 N/m\n}",
+    );
+    let w = from_text(&text, &[]).render_warnings();
+    assert!(w.contains("muscle `idle` spans no joint"), "{w}");
+    assert!(w.contains("test.msk:8:3"), "{w}");
 }
