@@ -179,3 +179,35 @@ fn a_fit_with_a_trial_that_cannot_be_simulated_names_it_and_why() {
     assert!(err.contains("at t = "), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `check` of a file of many `param` lines follows the file, not its
+/// square: the 6 MB file (200,000 lines) that once ran for more than ten
+/// minutes is checked, every value right, within the bound any run here
+/// has (a guard against the quadratic cost coming back, not a timing).
+#[test]
+fn a_six_megabyte_file_of_parameters_is_checked_within_its_bound() {
+    let n = 200_000;
+    let mut text = std::fs::read_to_string(model("pendulum.msk")).unwrap();
+    for k in 0..n {
+        text += &format!("param p{k} = {} kg\n", 1.0 + k as f64 * 1e-3);
+    }
+    assert!(text.len() > 5_000_000, "{} bytes", text.len());
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let c = msk::compile::compile(
+            &msk::diag::Source::new("many.msk", &text),
+            &msk::compile::Options::default(),
+        );
+        let _ = tx.send(c.map(|c| c.model.params));
+    });
+    let params = rx
+        .recv_timeout(std::time::Duration::from_secs(300))
+        .expect("checking 200,000 parameter lines ran past its bound")
+        .expect("the model compiles");
+    let last = params
+        .iter()
+        .find(|p| p.name == format!("p{}", n - 1))
+        .unwrap();
+    assert!((last.value - (1.0 + (n - 1) as f64 * 1e-3)).abs() < 1e-9);
+    assert!(params.len() > n);
+}

@@ -904,25 +904,18 @@ impl Problem {
         Ok(res)
     }
 
-    /// Errors, intervals, correlations and identifiability at x.
-    pub fn statistics(&self, x: &[f64]) -> Result<FitResult> {
-        let r = self.residuals(x)?;
-        let j = self.jacobian(x, &r)?;
+    /// Each trial's errors and effective sample size (per column, the
+    /// effective sizes add) from the residuals of all trials.
+    fn trial_errors(&self, r: &[f64]) -> Vec<TrialResult> {
         let off = self.offsets();
-        let n = r.len();
-        let p = self.vars.len();
-        let rss: f64 = r.iter().map(|v| v * v).sum();
         let mut trials = Vec::new();
-        let mut n_eff = 0.0;
         for (k, t) in self.trials.iter().enumerate() {
             let s = &r[off[k]..off[k + 1]];
             let m = s.len().max(1) as f64;
-            // Per column: effective sizes add.
             let nt = t.times.len();
             let ne: f64 = (0..t.columns.len())
                 .map(|c| stats::effective_n(&s[c * nt..(c + 1) * nt]))
                 .sum();
-            n_eff += ne;
             trials.push(TrialResult {
                 label: t.label.clone(),
                 experiment: t.experiment.clone(),
@@ -934,6 +927,18 @@ impl Problem {
                 notes: t.notes.clone(),
             });
         }
+        trials
+    }
+
+    /// Errors, intervals, correlations and identifiability at x.
+    pub fn statistics(&self, x: &[f64]) -> Result<FitResult> {
+        let r = self.residuals(x)?;
+        let j = self.jacobian(x, &r)?;
+        let n = r.len();
+        let p = self.vars.len();
+        let rss: f64 = r.iter().map(|v| v * v).sum();
+        let trials = self.trial_errors(&r);
+        let n_eff: f64 = trials.iter().map(|t| t.n_eff).sum();
         let by_column = columns::errors(&self.trials, &r);
         let rmse = (rss / n.max(1) as f64).sqrt();
         let mae = trials.iter().map(|t| t.mae).sum::<f64>() / trials.len().max(1) as f64;
@@ -1023,17 +1028,10 @@ impl Problem {
                 trial: v.trial.map(|k| self.trials[k].label.clone()),
             });
         }
-        let mut corr = DMatrix::zeros(p, p);
-        for i in 0..p {
-            for k in 0..p {
-                let d = (cov[(i, i)] * cov[(k, k)]).sqrt();
-                corr[(i, k)] = if d > 0.0 { cov[(i, k)] / d } else { f64::NAN };
-            }
-        }
         Ok(FitResult {
             model: self.model_name.clone(),
             params,
-            correlation: corr,
+            correlation: correlation(&cov),
             singular,
             rmse,
             mae,
@@ -1477,6 +1475,19 @@ fn nelder_mead(pb: &Problem, x0: &[f64], max_iter: usize) -> Option<Start> {
             format!("stopped after {max_iter} iterations")
         },
     })
+}
+
+/// The correlation matrix of a covariance (NaN where a variance is zero).
+fn correlation(cov: &DMatrix<f64>) -> DMatrix<f64> {
+    let p = cov.nrows();
+    let mut corr = DMatrix::zeros(p, p);
+    for i in 0..p {
+        for k in 0..p {
+            let d = (cov[(i, i)] * cov[(k, k)]).sqrt();
+            corr[(i, k)] = if d > 0.0 { cov[(i, k)] / d } else { f64::NAN };
+        }
+    }
+    corr
 }
 
 #[cfg(test)]
