@@ -510,3 +510,42 @@ fn name_value_arguments_are_parsed_once_and_named() {
         "{err}"
     );
 }
+
+/// The FES experiment on the default subject comes to rest inside the
+/// flexion limit, whose damping acts only while entering: the velocity
+/// switch then flips on numerical noise at one instant. Both sides give the
+/// same motion there (no velocity, no damping), so the switch is held and
+/// the run goes on; the rest angle equals that of the same model with the
+/// limit damped both ways, which has no velocity switch.
+#[test]
+fn a_switch_resting_on_its_surface_is_held_and_the_run_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let elbow = std::fs::read_to_string(model("elbow.msk")).unwrap();
+    let both_ways = elbow.replace("damping b_lim when entering", "damping b_lim");
+    assert_ne!(both_ways, elbow);
+    let plain = dir.path().join("both_ways.msk");
+    std::fs::write(&plain, both_ways).unwrap();
+    let last_row = |file: &str, out: &str| -> Vec<f64> {
+        let out = dir.path().join(out);
+        let o = msk(&[
+            "simulate",
+            file,
+            "--experiment",
+            "fes_p1",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let csv = std::fs::read_to_string(&out).unwrap();
+        let last = csv.lines().last().unwrap();
+        last.split(',').map(|v| v.parse().unwrap()).collect()
+    };
+    let held = last_row(model("elbow.msk").to_str().unwrap(), "held.csv");
+    let reference = last_row(plain.to_str().unwrap(), "plain.csv");
+    assert_eq!(held[0], 10.0);
+    assert!(
+        (held[1] - reference[1]).abs() < 1e-8,
+        "{held:?} vs {reference:?}"
+    );
+    assert!(held[2].abs() < 1e-8, "still moving: {held:?}");
+}

@@ -106,6 +106,7 @@ struct Sys<'a> {
     ev: &'a Evaluator,
     ws: &'a RefCell<Workspace>,
     modes: &'a RefCell<Modes>,
+    held: &'a RefCell<Vec<bool>>,
     inputs: &'a Inputs,
     static_u: &'a Option<Vec<f64>>,
     u: RefCell<Vec<f64>>,
@@ -270,10 +271,18 @@ impl Sys<'_> {
         self.ev
             .zero_crossings(&mut ws, t, y, &u, &modes.switches, &mut z);
         let mut hit = false;
+        let mut held = self.held.borrow_mut();
         for (s, sw) in self.ev.model.switches.iter().enumerate() {
             let want = z[s] > 0.0;
             if want == modes.switches[s] || sw.init_only {
+                held[s] = false;
                 continue;
+            }
+            if held[s] {
+                if field_jump(self.ev, &mut ws, (t, y, &u), &modes, s) <= HOLD_JUMP {
+                    continue;
+                }
+                held[s] = false;
             }
             match sw.guard {
                 Some((g, on)) if modes.switches[g] != on => modes.switches[s] = want,
@@ -291,6 +300,34 @@ impl Sys<'_> {
         hit
     }
 }
+
+/// Largest change of the motion (relative to its size) that flipping
+/// switch `s` makes at (t, y, u): zero where the vector field is continuous
+/// across the switch, as it is for every switch but friction's.
+fn field_jump(
+    ev: &Evaluator,
+    ws: &mut Workspace,
+    (t, y, u): (f64, &[f64], &[f64]),
+    modes: &Modes,
+    s: usize,
+) -> f64 {
+    let mut f0 = vec![0.0; y.len()];
+    let mut f1 = vec![0.0; y.len()];
+    ev.derivative(ws, t, y, u, modes, &mut f0);
+    let mut flipped = modes.clone();
+    flipped.switches[s] = !flipped.switches[s];
+    ev.derivative(ws, t, y, u, &flipped, &mut f1);
+    let size = f0.iter().fold(1.0, |a: f64, v| a.max(v.abs()));
+    let jump = f0
+        .iter()
+        .zip(&f1)
+        .fold(0.0, |a: f64, (p, q)| a.max((p - q).abs()));
+    jump / size
+}
+
+/// A switch whose two sides give motions this close (relative) may be held
+/// where the state rests on its surface.
+const HOLD_JUMP: f64 = 1e-9;
 
 fn friction_function(m: FrictionMode, fs: &crate::eval::FrictionState, k: usize) -> f64 {
     match m {
@@ -428,6 +465,9 @@ pub struct Stepper<'e> {
     t: f64,
     x: Vec<f64>,
     modes: RefCell<Modes>,
+    /// Switches held in their mode while the state rests on their surface
+    /// and both sides give the same motion (see `hold_if_continuous`).
+    held: RefCell<Vec<bool>>,
     inputs: Inputs,
     static_u: Option<Vec<f64>>,
     method: Method,
@@ -517,6 +557,7 @@ impl<'e> Stepper<'e> {
             t: t0,
             x: Vec::new(),
             modes: RefCell::new(modes),
+            held: RefCell::new(vec![false; nsw]),
             inputs,
             static_u,
             method,
@@ -593,6 +634,7 @@ impl<'e> Stepper<'e> {
         self.t = t;
         self.x = x;
         *self.modes.borrow_mut() = modes;
+        self.held.borrow_mut().fill(false);
         self.h = h;
     }
 
@@ -693,6 +735,7 @@ impl<'e> Stepper<'e> {
     }
 
     fn init_modes(&mut self) {
+        self.held.borrow_mut().fill(false);
         self.init_switches();
         // Friction: slipping if moving, else stuck unless the load breaks it free.
         let nf = self.ev.model.frictions.len();
@@ -892,7 +935,9 @@ impl<'e> Stepper<'e> {
         }
         if (t_e - self.last_event_t).abs() <= 1e-10 * t_e.abs().max(1.0) {
             self.events_here += 1;
-            if self.events_here > 200 {
+            if self.events_here > 200 && self.hold_if_continuous(cand) {
+                self.events_here = 0;
+            } else if self.events_here > 200 {
                 return Err(Error::msg(format!(
                     "simulation: the switches chatter at t = {t_e:.9} s (more than 200 events at one instant); a mode change and its return keep triggering each other"
                 )));
@@ -902,6 +947,33 @@ impl<'e> Stepper<'e> {
         }
         self.last_event_t = t_e;
         Ok(self.t >= t_target - tiny)
+    }
+
+    /// A switch that flips back and forth at one instant while the state
+    /// rests on its surface (a velocity at zero, a length at its rest value)
+    /// is held in its mode when both sides give the same motion there: the
+    /// choice then changes nothing, and locating each flip of numerical
+    /// noise would never end. It is monitored again as soon as its sign
+    /// agrees with its mode, or the two sides differ (check). True when held.
+    fn hold_if_continuous(&mut self, cand: Option<Cand>) -> bool {
+        let Some(Cand::Switch(s)) = cand else {
+            return false;
+        };
+        let mut u = Vec::new();
+        self.fill_u(self.t, &mut u);
+        let modes = self.modes.borrow().clone();
+        let jump = field_jump(
+            &self.ev,
+            &mut self.ws.borrow_mut(),
+            (self.t, &self.x, &u),
+            &modes,
+            s,
+        );
+        if jump > HOLD_JUMP {
+            return false;
+        }
+        self.held.borrow_mut()[s] = true;
+        true
     }
 
     fn finish_segment(&mut self, dense: Dense, t_end: f64, y: Vec<f64>) -> Result<()> {
@@ -1061,6 +1133,7 @@ impl<'e> Stepper<'e> {
             ev: &self.ev,
             ws: &self.ws,
             modes: &self.modes,
+            held: &self.held,
             inputs: &self.inputs,
             static_u: &self.static_u,
             u: RefCell::new(Vec::new()),
@@ -1115,8 +1188,9 @@ impl<'e> Stepper<'e> {
         dense.at(b, &mut yb);
         let mut cands: Vec<Cand> = Vec::new();
         let modes = self.modes.borrow().clone();
+        let held = self.held.borrow().clone();
         for (s, sw) in self.ev.model.switches.iter().enumerate() {
-            if sw.init_only {
+            if sw.init_only || held[s] {
                 continue;
             }
             if let Some((g, on)) = sw.guard
